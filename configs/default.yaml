@@ -1,0 +1,5 @@
+data: {}
+model: {}
+train: {}
+graph: {}
+sim: {}
