@@ -1,0 +1,242 @@
+"""The ``hybrid`` command line: argparse only, one library call per subcommand.
+
+Project errors (:class:`hybrid.errors.HybridError`) become one line on stderr and exit code 2;
+anything else is a bug and keeps its traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+from hybrid import __version__
+from hybrid.errors import HybridError
+
+log = logging.getLogger("hybrid")
+
+
+def _add_config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", type=Path, default=None,
+                   help="YAML config (default: configs/default.yaml)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config value, e.g. --set train.epochs=3 (repeatable)")
+
+
+def _load_cfg(args: argparse.Namespace):
+    from hybrid.config import load_config
+
+    return load_config(args.config, args.overrides)
+
+
+def _print_json(obj) -> None:
+    print(json.dumps(obj, indent=2, sort_keys=False))
+
+
+# --- subcommands: each unpacks its arguments into one library call ---------------------------
+
+def cmd_inspect(args: argparse.Namespace) -> int:
+    from hybrid.inspect import format_inspect, inspect_sequence
+
+    report = inspect_sequence(args.sequence, _load_cfg(args).data)
+    if args.json:
+        _print_json(report)
+    else:
+        print(format_inspect(report))
+    return 0
+
+
+def cmd_metrics(args: argparse.Namespace) -> int:
+    from hybrid.metrics import evaluate_prediction_file, format_kitti_table
+
+    result = evaluate_prediction_file(args.prediction, args.sequence_dir, dim=args.dim)
+    if args.json:
+        _print_json(result.to_dict())
+    else:
+        print(format_kitti_table(result))
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from hybrid.sim.cli_entry import run_simulate
+
+    run_simulate(
+        cfg=_load_cfg(args).sim,
+        out_dir=args.out,
+        trajectory=args.trajectory,
+        weather=args.weather,
+        strength=args.strength,
+        seed=args.seed,
+        recipe=args.recipe,
+        workers=args.workers,
+        preview=args.preview,
+        faults=tuple(args.fault),
+    )
+    return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from hybrid.train.trainer import train
+
+    train(_load_cfg(args), data_dir=args.data, out_dir=args.out, resume=args.resume)
+    return 0
+
+
+def cmd_run_sequence(args: argparse.Namespace) -> int:
+    from hybrid.pipeline.run_sequence import run_sequence
+
+    summary = run_sequence(
+        sequence=args.sequence,
+        checkpoint=args.checkpoint,
+        out_dir=args.out,
+        mode=args.mode,
+        use_gnss=args.gnss,
+        overrides=tuple(args.overrides),
+        config_path=args.config,
+        device=args.device,
+    )
+    if args.json:
+        _print_json(summary.metrics)
+    else:
+        print(summary.table)
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from hybrid.pipeline.evaluate import evaluate
+
+    tables = evaluate(
+        checkpoints=args.checkpoint,
+        data_dir=args.data,
+        out_dir=args.out,
+        split=args.split,
+        use_gnss=not args.no_gnss,
+        overrides=tuple(args.overrides),
+        config_path=args.config,
+    )
+    print(tables)
+    return 0
+
+
+# --- parser ------------------------------------------------------------------------------------
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="hybrid",
+        description="RaCI-Net + GTSAM radar/camera/IMU odometry for adverse weather "
+                    "(Boreas layout).",
+    )
+    parser.add_argument("--version", action="version", version=f"raci-hybrid {__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0,
+                        help="more log output (-v info, -vv debug)")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser("inspect", help="counts, rates, gaps and weather of a Boreas sequence",
+                       description="Summarise a Boreas-layout sequence: counts and rates per "
+                                   "sensor, duration, path length, gaps and weather.")
+    p.add_argument("sequence", type=Path, help="sequence folder (boreas-YYYY-MM-DD-HH-MM)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_inspect)
+
+    p = sub.add_parser("metrics", help="KITTI odometry metric of a Boreas-format prediction",
+                       description="KITTI odometry metric (pyboreas-compatible) of a prediction "
+                                   "file (µs stamp + 12 pose entries per line) against a "
+                                   "sequence's ground truth.")
+    p.add_argument("prediction", type=Path, help="prediction file <sequence>.txt")
+    p.add_argument("sequence_dir", type=Path, help="sequence folder with applanix/ and calib/")
+    p.add_argument("--dim", type=int, choices=(2, 3), default=3,
+                   help="3: full 3-D metric (every 10 frames); 2: planar variant (every 4)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_metrics)
+
+    p = sub.add_parser("simulate", help="simulate Boreas-format sequences with weather",
+                       description="Simulate one Boreas-format sequence (radar, camera, IMU, "
+                                   "GNSS, ground truth) from a real Boreas trajectory piece or a "
+                                   "procedural route, or a whole dataset from a recipe.")
+    p.add_argument("--out", type=Path, required=True,
+                   help="output folder (one sequence folder, or the dataset root with --recipe)")
+    p.add_argument("--trajectory", default="procedural",
+                   help="boreas-demo:SEQ:START_M:LENGTH_M (real Boreas motion, e.g. "
+                        "boreas-demo:boreas-2021-08-05-13-34:500:1000) or procedural[:LENGTH_M]")
+    p.add_argument("--weather", default="sunny",
+                   help="sunny, overcast, cloudy, snow, rain, night, glare or fog")
+    p.add_argument("--strength", type=float, default=1.0,
+                   help="weather strength, 0 (none) .. 1 (default) .. 2 (extreme)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (same seed -> same bytes)")
+    p.add_argument("--recipe", type=Path, default=None,
+                   help="dataset recipe YAML (configs/sim/NAME.yaml): train/val/test splits")
+    p.add_argument("--workers", type=int, default=2, help="parallel processes for --recipe")
+    p.add_argument("--preview", action="store_true",
+                   help="also write preview.png: a contact sheet of radar and camera frames")
+    p.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                   help="inject a fault, e.g. camera_blackout:START_S:END_S, radar_drop:N, "
+                        "imu_gap:START_S:END_S, jitter:SIGMA_US, corrupt:radar (repeatable)")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("train", help="train RaCI-Net on simulated or Boreas sequences",
+                       description="Train RaCI-Net (Adam, weighted MSE then Gaussian NLL) with "
+                                   "validation by the KITTI metric every epoch. Works under "
+                                   "torchrun for distributed (DDP) training.")
+    p.add_argument("--data", type=Path, required=True,
+                   help="dataset root with train/ and val/ folders of sequences")
+    p.add_argument("--out", type=Path, required=True, help="run folder for checkpoints and logs")
+    p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("run-sequence", help="network + factor graph on one sequence; "
+                                            "open-loop vs smoothed metrics and plots",
+                       description="Run RaCI-Net over a sequence, compose the open-loop "
+                                   "trajectory, smooth it with IMU preintegration (and GNSS), "
+                                   "evaluate both with the KITTI metrics, write trajectories, "
+                                   "metrics.json and plots. Without SEQUENCE, simulates a short "
+                                   "seeded default sequence and uses the shipped checkpoint.")
+    p.add_argument("sequence", type=Path, nargs="?", default=None,
+                   help="sequence folder (default: simulate the embedded default sequence)")
+    p.add_argument("--checkpoint", type=Path, default=None,
+                   help="model checkpoint (default: the shipped checkpoint)")
+    p.add_argument("--out", type=Path, default=Path("out/run-sequence"), help="output folder")
+    p.add_argument("--mode", choices=("batch", "incremental"), default="batch",
+                   help="batch Levenberg-Marquardt or incremental ISAM2 smoothing")
+    p.add_argument("--gnss", action="store_true",
+                   help="add GNSS factors (applanix/gnss.csv, or derived from ground truth)")
+    p.add_argument("--device", default=None, help="torch device (default: cuda if available)")
+    p.add_argument("--json", action="store_true", help="print metrics.json instead of the table")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_run_sequence)
+
+    p = sub.add_parser("evaluate", help="the paper's tables for many sequences and models",
+                       description="Evaluate one or more checkpoints on a folder of sequences: "
+                                   "per segment length and per weather, open-loop vs smoothed "
+                                   "(vs smoothed+GNSS), as Markdown and CSV.")
+    p.add_argument("--checkpoint", type=Path, nargs="+", required=True, help="checkpoints")
+    p.add_argument("--data", type=Path, required=True, help="dataset root or folder of sequences")
+    p.add_argument("--split", default="test", help="split folder under --data (if present)")
+    p.add_argument("--out", type=Path, required=True, help="output folder for tables")
+    p.add_argument("--no-gnss", action="store_true", help="skip the smoothed+GNSS trajectory")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_evaluate)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    level = (logging.WARNING, logging.INFO, logging.DEBUG)[min(args.verbose, 2)]
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    logging.captureWarnings(True)
+    try:
+        return args.func(args)
+    except HybridError as err:
+        print(f"hybrid {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"hybrid {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
