@@ -1,5 +1,96 @@
-data: {}
-model: {}
+data:
+  # Reader output sizes; the model's input sizes (model.radar_px ...) must be the same.
+  radar_cart_px: 256
+  radar_cart_res_m: 0.5
+  camera_height: 256
+  camera_width: 320
+  imu_samples: 48
+  window: 4
+model:
+  # CPU scale (see benchmarks/bench_network.py). Input sizes must equal the data section.
+  radar_px: 256
+  radar_res_m: 0.5
+  camera_height: 128
+  camera_width: 160
+  imu_samples: 48
+  use_radar: true
+  use_camera: true
+  use_imu: true
+  radar_unet_channels: [4, 8, 16, 32]    # 60 descriptor channels
+  radar_patch_px: 16                      # 256 keypoints
+  radar_match_temperature: 0.01
+  radar_match_stride: 2                   # match against a 128 x 128 map
+  radar_match_chunk: 64
+  radar_desc_proj_channels: 4
+  radar_feature_dim: 128
+  camera_encoder_channels: [16, 24, 32]
+  camera_fmap_dim: 64
+  camera_hidden_dim: 32
+  camera_context_dim: 32
+  camera_motion_dim: 32
+  camera_corr_levels: 3
+  camera_corr_radius: 2
+  camera_iters: 3
+  camera_pool_hw: [4, 4]
+  camera_feature_dim: 128
+  missing_camera: learned
+  imu_hidden_dim: 64
+  imu_layers: 1
+  fusion: two_stage
+  attention_hidden_dim: 64
+  temporal_hidden_dim: 128
+  temporal_layers: 1
+  pose_head_hidden_dim: 64
+  covariance: diag
+  covariance_head_hidden_dim: 64
+  log_var_min: -12.0
+  log_var_max: 4.0
 train: {}
-graph: {}
-sim: {}
+graph:  # factor graph (graphs/config.py GraphConfig; defaults shown)
+  # IMU noise, datasheet units (automotive MEMS, Bosch BMI088 class)
+  accel_noise_density: 2.0e-3       # m/s^2/sqrt(Hz)
+  gyro_noise_density: 2.5e-4        # rad/s/sqrt(Hz)
+  accel_bias_random_walk: 5.0e-4    # m/s^3/sqrt(Hz)
+  gyro_bias_random_walk: 2.0e-5     # rad/s^2/sqrt(Hz)
+  integration_sigma: 1.0e-4
+  imu_max_gap_s: 0.05
+  imu_gap_velocity_sigma_mps: 5.0
+  prior_rot_sigma_rad: 1.0e-3
+  prior_pos_sigma_m: 1.0e-2
+  prior_vel_sigma_mps: 0.1
+  prior_acc_bias_sigma_mps2: 0.1
+  prior_gyro_bias_sigma_rps: 5.0e-3
+  gnss_sigma_m: null                # null: each fix's own sigma
+  gnss_lever_arm_m: [0.0, 0.0, 0.0] # antenna in the body frame
+  gnss_attach: nearest_state        # nearest_state | interpolated
+  gnss_max_offset_s: 0.05
+  robust_kernel: none               # none | huber | cauchy (on the learned factors)
+  robust_k: 1.345
+  learned_cov_scale: 1.0
+  learned_sigma_floor_rot_rad: 0.0
+  learned_sigma_floor_trans_m: 0.0
+  solver: incremental               # batch | incremental
+  lm_max_iterations: 100
+  lm_relative_error_tol: 1.0e-6
+  lm_absolute_error_tol: 1.0e-6
+  isam2_relinearize_threshold: 0.01
+  isam2_relinearize_skip: 1
+  isam2_extra_updates: 0
+  fixed_lag_s: 0.0                  # 0: full ISAM2
+  compute_covariances: true
+sim:  # simulator (hybrid/sim/config.py SimConfig; defaults shown, CPU-sized sensors)
+  seed: 0
+  strength: 1.0          # weather strength 0..2
+  workers: 2             # processes rendering radar/camera of one sequence
+  radar: {range_res_m: 0.25, range_bins: 272}
+  camera: {width: 320, height: 256}
+  imu:                   # automotive MEMS, datasheet units
+    gyro_noise_density_dps_rthz: 0.014
+    gyro_bias_init_dps: 0.05
+    gyro_bias_rw_dps_rts: 0.001
+    accel_noise_density_ug_rthz: 175.0
+    accel_bias_init_mg: 5.0
+    accel_bias_rw_mps2_rts: 0.0005
+  gnss: {rate_hz: 2.0, sigma_horizontal_m: 1.0, sigma_vertical_m: 2.0, bias_rw_m_rts: 0.02,
+         lever_arm_b_m: [0.0, 0.4, 1.3], outages: []}
+  faults: {}

@@ -32,6 +32,19 @@ class Config:
     graph: GraphConfig = field(default_factory=GraphConfig)
     sim: SimConfig = field(default_factory=SimConfig)
 
+    def __post_init__(self) -> None:
+        # The network's input sizes must be the reader's output sizes (one truth, checked once).
+        pairs = {
+            "radar_cart_px / radar_px": (self.data.radar_cart_px, self.model.radar_px),
+            "radar_cart_res_m / radar_res_m": (self.data.radar_cart_res_m, self.model.radar_res_m),
+            "camera_height": (self.data.camera_height, self.model.camera_height),
+            "camera_width": (self.data.camera_width, self.model.camera_width),
+            "imu_samples": (self.data.imu_samples, self.model.imu_samples),
+        }
+        bad = [f"data/model {k}: {a} vs {b}" for k, (a, b) in pairs.items() if a != b]
+        if bad:
+            raise ValueError("the model's input sizes must equal the data config: " + "; ".join(bad))
+
 
 def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> Config:
     """Load a YAML config (default: ``configs/default.yaml``) and apply ``--set`` overrides.

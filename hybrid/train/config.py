@@ -1,4 +1,4 @@
-"""Training settings (owned by hybrid/train/)."""
+"""Training settings (owned by hybrid/train/). Defaults follow the paper (DESIGN §2)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -6,7 +6,40 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class TrainConfig:
+    """Settings of ``hybrid train``.
+
+    lr, batch_size, epochs: the paper's Adam 1e-4, batch 8, 15 epochs.
+    loss_lambda: λ of the loss weights ``w_i = 1 / (|mean_i| + λ std_i)`` (DESIGN §2).
+    nll_warmup_epochs: epochs of weighted MSE before the Gaussian NLL of the covariance head
+        starts (TLIO-style); ``>= epochs`` trains the pose only.
+    aux_radar_weight: weight of the Under-the-Radar SVD loss (0 disables it).
+    max_windows_per_epoch: cap on training windows per epoch (0 = all), for CPU budgets.
+    device: ``auto`` (CUDA when present), ``cpu`` or ``cuda[:N]``.
+    """
+
     lr: float = 1e-4
     batch_size: int = 8
     epochs: int = 15
     seed: int = 0
+    loss_lambda: float = 1.0
+    nll_warmup_epochs: int = 5
+    nll_weight: float = 1.0
+    aux_radar_weight: float = 0.1
+    weight_decay: float = 0.0
+    grad_clip_norm: float = 10.0
+    max_windows_per_epoch: int = 0
+    num_workers: int = 0
+    threads: int = 0  # torch CPU threads; 0 = torch default
+    device: str = "auto"
+    val_chunk: int = 16  # frames per forward pass when running a validation sequence
+    log_every: int = 10
+
+    def __post_init__(self) -> None:
+        if not self.lr > 0:
+            raise ValueError(f"train.lr must be > 0, got {self.lr}")
+        for name in ("batch_size", "epochs", "val_chunk", "log_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"train.{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("nll_warmup_epochs", "max_windows_per_epoch", "num_workers", "threads"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"train.{name} must be >= 0, got {getattr(self, name)}")

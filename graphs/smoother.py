@@ -1,0 +1,503 @@
+"""Batch and incremental smoothers over poses X(k), velocities V(k) and IMU biases B(k).
+
+One state per stamp (a radar scan, 4 Hz in Boreas). Between consecutive states the graph holds
+the learned relative pose (a between factor) and, when IMU data is used, a combined IMU factor;
+GNSS fixes attach to the nearest state or interpolate between the two around them. The first
+state has priors (pose, and velocity + bias with IMU). Without IMU (``use_imu=False``) only the
+poses exist, and velocity and bias in the results are NaN.
+
+Building (``build_graph`` / ``IncrementalSmoother.add_state``), solving (``solve_batch``, the
+ISAM2 update) and reporting (``result_from_values``) are separate.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import B, V, X
+
+from graphs import factors
+from graphs.config import GnssAttach, GraphConfig, SolverKind
+from graphs.imu import US_PER_S, make_bias, make_preintegration_params, preintegrate
+from graphs.types import (GnssFix, ImuSamples, RelativePoseMeasurement, SmootherResult, StateEstimate,
+                          check_finite, check_increasing, check_pose, check_shape)
+
+logger = logging.getLogger(__name__)
+
+STAMP_TOL_US = 1000  # a relative pose's stamps must match its states' stamps this closely [us]
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """The first state: ``T_w_b`` (4, 4), ``vel_w`` (3,) [m/s], ``bias`` (6,) ``[acc, gyro]``."""
+
+    t_us: int
+    T_w_b: np.ndarray
+    vel_w: np.ndarray
+    bias: np.ndarray
+
+    @staticmethod
+    def make(t_us: int, T_w_b: np.ndarray, vel_w: Optional[np.ndarray] = None,
+             bias: Optional[np.ndarray] = None) -> "InitialState":
+        T = check_pose("initial pose T_w_b", T_w_b)
+        v = np.zeros(3) if vel_w is None else np.asarray(vel_w, dtype=float)
+        b = np.zeros(6) if bias is None else np.asarray(bias, dtype=float)
+        check_shape("initial vel_w [m/s]", v, (3,))
+        check_shape("initial bias [acc m/s^2, gyro rad/s]", b, (6,))
+        check_finite("initial vel_w [m/s]", v)
+        check_finite("initial bias", b)
+        return InitialState(int(t_us), T, v, b)
+
+
+# ----------------------------------------------------------------------------------------------
+# shared building blocks
+
+
+def _gnss_sigma(fix: GnssFix, cfg: GraphConfig) -> np.ndarray:
+    return fix.sigma_m if cfg.gnss_sigma_m is None else np.full(3, cfg.gnss_sigma_m)
+
+
+def _attach_gnss(graph: gtsam.NonlinearFactorGraph, fix: GnssFix, i: int, t_i_us: int,
+                 t_j_us: int, cfg: GraphConfig) -> bool:
+    """Attach ``fix`` (with ``t_i_us <= fix.t_us <= t_j_us``) to state i, j = i + 1 or both.
+
+    Returns False (and logs) when ``nearest_state`` finds no state within ``gnss_max_offset_s``.
+    """
+    arm = np.asarray(cfg.gnss_lever_arm_m, dtype=float)
+    sigma = _gnss_sigma(fix, cfg)
+    if cfg.gnss_attach is GnssAttach.INTERPOLATED and t_j_us > t_i_us:
+        alpha = (fix.t_us - t_i_us) / (t_j_us - t_i_us)
+        factors.add_gnss_interpolated(graph, i, i + 1, alpha, fix.pos_enu, sigma, arm)
+        return True
+    before_us, after_us = fix.t_us - t_i_us, t_j_us - fix.t_us
+    k, dt_us = (i, before_us) if before_us <= after_us else (i + 1, after_us)
+    if dt_us > cfg.gnss_max_offset_s * US_PER_S:
+        logger.warning("GNSS fix at t=%d us is %.3f s from the nearest state (max %.3f s): skipped",
+                       fix.t_us, dt_us / US_PER_S, cfg.gnss_max_offset_s)
+        return False
+    factors.add_gnss(graph, k, fix.pos_enu, sigma, arm)
+    return True
+
+
+def _add_first_state(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, init: InitialState,
+                     cfg: GraphConfig, use_imu: bool) -> None:
+    factors.add_pose_prior(graph, 0, init.T_w_b, factors.pose_prior_sigmas(cfg))
+    values.insert(X(0), gtsam.Pose3(init.T_w_b))
+    if use_imu:
+        factors.add_velocity_prior(graph, 0, init.vel_w, cfg.prior_vel_sigma_mps)
+        factors.add_bias_prior(graph, 0, init.bias, factors.bias_prior_sigmas(cfg))
+        values.insert(V(0), init.vel_w)
+        values.insert(B(0), make_bias(init.bias))
+
+
+def _imu_for_interval(imu: Optional[ImuSamples], t0_us: int, t1_us: int, bias: gtsam.imuBias.ConstantBias,
+                      params: gtsam.PreintegrationCombinedParams,
+                      cfg: GraphConfig) -> Optional[gtsam.PreintegratedCombinedMeasurements]:
+    """Preintegrated IMU over [t0, t1], or None (logged) where the samples do not cover it."""
+    if imu is None:
+        return None
+    try:
+        return preintegrate(imu.slice_us(t0_us, t1_us), t0_us, t1_us, bias, params,
+                            max_gap_us=int(cfg.imu_max_gap_s * US_PER_S))
+    except ValueError as err:
+        logger.warning("no IMU factor for [%d, %d] us (%s): velocity/bias bridged", t0_us, t1_us, err)
+        return None
+
+
+def _add_interval(graph: gtsam.NonlinearFactorGraph, i: int, j: int, dt_s: float,
+                  rel: Optional[RelativePoseMeasurement],
+                  pim: Optional[gtsam.PreintegratedCombinedMeasurements], cfg: GraphConfig,
+                  use_imu: bool) -> None:
+    """Factors between consecutive states i and j: learned relative pose, IMU (or its bridge)."""
+    if rel is not None:
+        factors.add_between(graph, i, j, rel.T_i_j, factors.learned_covariance(rel.cov_rot_trans, cfg),
+                            cfg.robust_kernel, cfg.robust_k)
+    if use_imu:
+        if pim is not None:
+            factors.add_imu(graph, i, j, pim)
+        else:
+            factors.add_imu_gap(graph, i, j, dt_s, cfg)
+
+
+def _predict(T_w_i: np.ndarray, vel_w_i: np.ndarray, bias_i: gtsam.imuBias.ConstantBias,
+             dt_s: float, rel: Optional[RelativePoseMeasurement],
+             pim: Optional[gtsam.PreintegratedCombinedMeasurements],
+             prefer_imu_velocity: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Initial guess of the next state: pose from the relative pose, else the IMU prediction.
+
+    Velocity: the IMU prediction when ``prefer_imu_velocity`` (good when state i is itself an
+    estimate), else the finite difference of the composed positions (drift-free in batch init).
+    """
+    nav = pim.predict(gtsam.NavState(gtsam.Pose3(T_w_i), vel_w_i), bias_i) if pim is not None else None
+    if rel is not None:
+        T_w_j = T_w_i @ rel.T_i_j
+        if nav is not None and prefer_imu_velocity:
+            vel_w_j = np.asarray(nav.velocity(), dtype=float)
+        else:
+            vel_w_j = (T_w_j[:3, 3] - T_w_i[:3, 3]) / dt_s
+    elif nav is not None:
+        T_w_j = nav.pose().matrix()
+        vel_w_j = np.asarray(nav.velocity(), dtype=float)
+    else:
+        T_w_j, vel_w_j = T_w_i.copy(), vel_w_i.copy()
+    return T_w_j, vel_w_j
+
+
+def _state_stamps(t_us: np.ndarray) -> np.ndarray:
+    t = np.asarray(t_us)
+    check_shape("state t_us", t, (-1,))
+    if t.size < 1:
+        raise ValueError("state t_us: expected at least 1 state stamp, got 0")
+    t = t.astype(np.int64)
+    check_increasing("state t_us", t)
+    return t
+
+
+def _match_relative(t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement]
+                    ) -> dict[tuple[int, int], RelativePoseMeasurement]:
+    """Index relative poses by their (i, j) states (given, or found by stamp)."""
+    out: dict[tuple[int, int], RelativePoseMeasurement] = {}
+    for n, rel in enumerate(rel_poses):
+        if rel.i is not None:
+            i, j = int(rel.i), int(rel.j)
+            if j >= t_us.size:
+                raise ValueError(f"relative pose #{n}: state index j={j} out of range for {t_us.size} states")
+        else:
+            i = int(np.argmin(np.abs(t_us - rel.t0_us)))
+            j = int(np.argmin(np.abs(t_us - rel.t1_us)))
+        off = max(abs(int(t_us[i]) - rel.t0_us), abs(int(t_us[j]) - rel.t1_us))
+        if off > STAMP_TOL_US or j <= i:
+            raise ValueError(f"relative pose #{n} [{rel.t0_us}, {rel.t1_us}] us: no matching states "
+                             f"(nearest states {i}, {j} are {off} us off, max {STAMP_TOL_US} us)")
+        if (i, j) in out:
+            raise ValueError(f"relative pose #{n}: a second measurement between states {i} and {j}")
+        out[(i, j)] = rel
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# batch
+
+
+def build_graph(t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement], imu: Optional[ImuSamples],
+                gnss: Sequence[GnssFix], init: InitialState, cfg: GraphConfig,
+                gravity_mps2: float) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
+    """The whole-sequence graph and its initial values.
+
+    Args:
+        t_us: (N,) strictly increasing state stamps [us]; ``t_us[0] == init.t_us``.
+        rel_poses: relative poses, matched to states by index or by stamp.
+        imu: body-frame IMU samples covering the sequence, or None (poses only).
+        gnss: fixes; those outside ``[t_us[0], t_us[-1]]`` are skipped.
+    Raises:
+        ValueError: inconsistent stamps, a state with neither relative pose nor IMU, bad values.
+    """
+    t_us = _state_stamps(t_us)
+    if abs(int(t_us[0]) - init.t_us) > STAMP_TOL_US:
+        raise ValueError(f"initial state at t={init.t_us} us does not match the first state stamp "
+                         f"t={int(t_us[0])} us")
+    use_imu = imu is not None
+    rel_by_ij = _match_relative(t_us, rel_poses)
+    params = make_preintegration_params(cfg, gravity_mps2) if use_imu else None
+    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    _add_first_state(graph, values, init, cfg, use_imu)
+    T_w, vel_w, bias = init.T_w_b, init.vel_w, make_bias(init.bias)
+    pos_w = [init.T_w_b[:3, 3]]
+    vel_guess: list[np.ndarray] = [init.vel_w]
+    composed = np.zeros(t_us.size, dtype=bool)  # state j's pose came from a relative pose
+    T_init = [init.T_w_b]
+    # Relative poses that skip states (skipped frames, loop closures), by their later state.
+    skipping = [(i, j, rel) for (i, j), rel in rel_by_ij.items() if j != i + 1]
+    reaching: dict[int, tuple[int, RelativePoseMeasurement]] = {}
+    for i, j, rel in skipping:
+        reaching.setdefault(j, (i, rel))
+    for j in range(1, t_us.size):
+        i = j - 1
+        dt_s = (t_us[j] - t_us[i]) / US_PER_S
+        rel = rel_by_ij.get((i, j))
+        pim = _imu_for_interval(imu, int(t_us[i]), int(t_us[j]), bias, params, cfg) if use_imu else None
+        if rel is None and pim is None and j not in reaching:
+            raise ValueError(f"state {j} at t={int(t_us[j])} us has neither a relative pose nor IMU data")
+        _add_interval(graph, i, j, dt_s, rel, pim, cfg, use_imu)
+        T_w, vel_w = _predict(T_w, vel_w, bias, dt_s, rel, pim, prefer_imu_velocity=False)
+        if rel is None and pim is None:  # only a skipping relative pose reaches state j
+            m, rel_mj = reaching[j]
+            T_w = T_init[m] @ rel_mj.T_i_j
+        T_init.append(T_w)
+        values.insert(X(j), gtsam.Pose3(T_w))
+        pos_w.append(T_w[:3, 3])
+        vel_guess.append(vel_w)
+        composed[j] = rel is not None
+    if use_imu:
+        # Velocity guesses: central differences of the composed positions where both
+        # neighbours are composed (second order; LM converges in a few iterations from there).
+        if t_us.size > 2:
+            central = np.gradient(np.array(pos_w), t_us / US_PER_S, axis=0)
+            for j in range(1, t_us.size - 1):
+                if composed[j] and composed[j + 1]:
+                    vel_guess[j] = central[j]
+        for j in range(1, t_us.size):
+            values.insert(V(j), vel_guess[j])
+            values.insert(B(j), make_bias(init.bias))
+    for i, j, rel in skipping:
+        factors.add_between(graph, i, j, rel.T_i_j, factors.learned_covariance(rel.cov_rot_trans, cfg),
+                            cfg.robust_kernel, cfg.robust_k)
+    for fix in gnss:
+        if not t_us[0] <= fix.t_us <= t_us[-1]:
+            logger.warning("GNSS fix at t=%d us outside the states [%d, %d] us: skipped",
+                           fix.t_us, t_us[0], t_us[-1])
+            continue
+        i = min(max(int(np.searchsorted(t_us, fix.t_us, side="right")) - 1, 0), t_us.size - 2)
+        if t_us.size == 1:
+            factors.add_gnss(graph, 0, fix.pos_enu, _gnss_sigma(fix, cfg), np.asarray(cfg.gnss_lever_arm_m))
+        else:
+            _attach_gnss(graph, fix, i, int(t_us[i]), int(t_us[i + 1]), cfg)
+    return graph, values
+
+
+def solve_batch(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, cfg: GraphConfig) -> gtsam.Values:
+    """Levenberg-Marquardt over the whole graph."""
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(cfg.lm_max_iterations)
+    params.setRelativeErrorTol(cfg.lm_relative_error_tol)
+    params.setAbsoluteErrorTol(cfg.lm_absolute_error_tol)
+    # QR, not Cholesky: long IMU chains are too ill-conditioned for Cholesky, which then rejects
+    # steps and LM crawls (100 iterations, metres off) where QR converges in ~4 iterations.
+    params.setLinearSolverType("MULTIFRONTAL_QR")
+    optimizer = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+    result = optimizer.optimize()
+    logger.info("LM: %d iterations, error %.4g -> %.4g", optimizer.iterations(),
+                graph.error(values), graph.error(result))
+    return result
+
+
+def marginal_pose_covariances(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values,
+                              n_states: int) -> np.ndarray:
+    """(N, 6, 6) marginal covariances of X(0..N-1) ``[rot, trans]`` at ``values``.
+
+    Eliminates with QR, not ``gtsam.Marginals``' Cholesky: the IMU bias random walk between
+    consecutive states is ~1e10 times stiffer than the drifting absolute position of a long
+    odometry-only sequence, and Cholesky declares that (well-posed) system indeterminate.
+    """
+    bayes_tree = graph.linearize(values).eliminateMultifrontal(gtsam.Ordering.OrderingType.COLAMD,
+                                                               gtsam.EliminateQR)
+    return np.array([bayes_tree.marginalCovariance(X(k)) for k in range(n_states)])
+
+
+def result_from_values(t_us: np.ndarray, values: gtsam.Values, use_imu: bool,
+                       cov_rot_trans: Optional[np.ndarray]) -> SmootherResult:
+    """Read the smoothed states into numpy; ``cov_rot_trans`` (N, 6, 6) or None (NaN)."""
+    n = len(t_us)
+    T = np.empty((n, 4, 4))
+    vel = np.full((n, 3), np.nan)
+    bias = np.full((n, 6), np.nan)
+    cov = np.full((n, 6, 6), np.nan)
+    for k in range(n):
+        T[k] = values.atPose3(X(k)).matrix()
+        if use_imu:
+            vel[k] = values.atVector(V(k))
+            bias[k] = values.atConstantBias(B(k)).vector()
+    if cov_rot_trans is not None:
+        cov[:] = cov_rot_trans
+    return SmootherResult(np.asarray(t_us, dtype=np.int64), T, vel, bias, cov)
+
+
+class BatchSmoother:
+    """Whole-sequence Levenberg-Marquardt smoother with per-pose marginal covariances."""
+
+    def __init__(self, cfg: GraphConfig, gravity_mps2: float) -> None:
+        self.cfg = cfg
+        self.gravity_mps2 = float(gravity_mps2)
+
+    def solve(self, t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement],
+              imu: Optional[ImuSamples], gnss: Sequence[GnssFix], init: InitialState) -> SmootherResult:
+        """Build, optimise and report; see :func:`build_graph` for the arguments."""
+        graph, values = build_graph(t_us, rel_poses, imu, gnss, init, self.cfg, self.gravity_mps2)
+        result = solve_batch(graph, values, self.cfg)
+        t_us = _state_stamps(t_us)
+        cov = marginal_pose_covariances(graph, result, t_us.size) if self.cfg.compute_covariances else None
+        return result_from_values(t_us, result, imu is not None, cov)
+
+
+# ----------------------------------------------------------------------------------------------
+# incremental
+
+
+class IncrementalSmoother:
+    """ISAM2 smoother (or ISAM2 fixed-lag smoother when ``cfg.fixed_lag_s > 0``), one state at a time.
+
+    ISAM2 takes one Gauss-Newton step per update, so each new state is initialised well: composed
+    from the previous estimate and the relative pose, or predicted by the IMU when the relative
+    pose is missing (IMU-only propagation).
+    """
+
+    def __init__(self, cfg: GraphConfig, gravity_mps2: float, init: InitialState,
+                 use_imu: bool = True) -> None:
+        self.cfg = cfg
+        self.use_imu = bool(use_imu)
+        self._params = make_preintegration_params(cfg, gravity_mps2) if use_imu else None
+        isam_params = gtsam.ISAM2Params()
+        isam_params.setRelinearizeThreshold(cfg.isam2_relinearize_threshold)
+        isam_params.relinearizeSkip = cfg.isam2_relinearize_skip
+        # QR: Cholesky fails on long IMU chains (see marginal_pose_covariances).
+        isam_params.setFactorization("QR")
+        self._lag = cfg.fixed_lag_s > 0.0
+        if self._lag:
+            self._backend = gtsam.IncrementalFixedLagSmoother(cfg.fixed_lag_s, isam_params)
+        else:
+            self._backend = gtsam.ISAM2(isam_params)
+        self._t0_us = init.t_us
+        self._t_us: list[int] = [init.t_us]
+        self._T: list[np.ndarray] = [init.T_w_b]
+        self._vel: list[np.ndarray] = [init.vel_w]
+        self._bias: list[np.ndarray] = [init.bias]
+        self._cov: list[np.ndarray] = [np.full((6, 6), np.nan)]
+        graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+        _add_first_state(graph, values, init, cfg, self.use_imu)
+        self._update(graph, values, 0)
+
+    # -- internals -----------------------------------------------------------------------------
+
+    def _keys(self, k: int) -> list[int]:
+        return [X(k), V(k), B(k)] if self.use_imu else [X(k)]
+
+    def _in_window(self, k: int) -> bool:
+        if not self._lag:
+            return True
+        return (self._t_us[-1] - self._t_us[k]) / US_PER_S <= self.cfg.fixed_lag_s - 1e-6
+
+    def _update(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, k: int) -> None:
+        if self._lag:
+            stamp_s = (self._t_us[k] - self._t0_us) / US_PER_S
+            self._backend.update(graph, values, {key: stamp_s for key in self._keys(k)})
+            for _ in range(self.cfg.isam2_extra_updates):
+                self._backend.update()
+        else:
+            self._backend.update(graph, values)
+            for _ in range(self.cfg.isam2_extra_updates):
+                self._backend.update()
+        # Fixed lag: refresh every state still in the window (it cannot be read once
+        # marginalised). Full ISAM2: only the new one; result() reads the rest.
+        k_lo = k
+        while self._lag and k_lo > 0 and self._in_window(k_lo - 1):
+            k_lo -= 1
+        for m in range(k_lo, k + 1):
+            self._read(m)
+        if self.cfg.compute_covariances:
+            self._cov[k] = self._backend.marginalCovariance(X(k))
+
+    def _read(self, k: int) -> None:
+        b = self._backend
+        self._T[k] = b.calculateEstimatePose3(X(k)).matrix()
+        if self.use_imu:
+            self._vel[k] = np.asarray(b.calculateEstimateVector(V(k)), dtype=float)
+            self._bias[k] = b.calculateEstimateConstantBias(B(k)).vector()
+
+    def _estimate(self, k: int) -> StateEstimate:
+        nan3, nan6 = np.full(3, np.nan), np.full(6, np.nan)
+        return StateEstimate(self._t_us[k], self._T[k].copy(),
+                             self._vel[k].copy() if self.use_imu else nan3,
+                             self._bias[k].copy() if self.use_imu else nan6, self._cov[k].copy())
+
+    # -- public --------------------------------------------------------------------------------
+
+    @property
+    def num_states(self) -> int:
+        return len(self._t_us)
+
+    def add_state(self, t_us: int, rel_pose: Optional[RelativePoseMeasurement] = None,
+                  imu: Optional[ImuSamples] = None, gnss_fixes: Sequence[GnssFix] = ()) -> StateEstimate:
+        """Add the state at ``t_us`` after the latest one and update the estimate.
+
+        Args:
+            t_us: stamp [us] of the new state, after the latest state's.
+            rel_pose: relative pose latest -> new (body frame), or None (IMU-only propagation).
+            imu: samples covering [latest, t_us] (more is fine), or None.
+            gnss_fixes: fixes with stamps in [latest, t_us].
+        Returns:
+            The new state's estimate and marginal pose covariance.
+        Raises:
+            ValueError: non-increasing stamp, mismatching relative-pose stamps, GNSS outside the
+                interval, or a state with neither relative pose nor IMU.
+        """
+        t_us = int(t_us)
+        i, t_i = len(self._t_us) - 1, self._t_us[-1]
+        j = i + 1
+        if t_us <= t_i:
+            raise ValueError(f"add_state: expected t_us > latest state t={t_i} us, got {t_us} us")
+        if rel_pose is not None:
+            off = max(abs(rel_pose.t0_us - t_i), abs(rel_pose.t1_us - t_us))
+            if off > STAMP_TOL_US:
+                raise ValueError(f"add_state: relative pose [{rel_pose.t0_us}, {rel_pose.t1_us}] us does "
+                                 f"not span the states [{t_i}, {t_us}] us (off by {off} us, max {STAMP_TOL_US})")
+        for fix in gnss_fixes:
+            if not t_i <= fix.t_us <= t_us:
+                raise ValueError(f"add_state: GNSS fix at t={fix.t_us} us outside the new interval "
+                                 f"[{t_i}, {t_us}] us")
+        if imu is not None and not self.use_imu:
+            raise ValueError("add_state: IMU samples given to a smoother built with use_imu=False")
+        dt_s = (t_us - t_i) / US_PER_S
+        bias_i = make_bias(self._bias[i]) if self.use_imu else None
+        pim = _imu_for_interval(imu, t_i, t_us, bias_i, self._params, self.cfg) if self.use_imu else None
+        if rel_pose is None and pim is None:
+            raise ValueError(f"add_state: state at t={t_us} us has neither a relative pose nor IMU data")
+        graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+        _add_interval(graph, i, j, dt_s, rel_pose, pim, self.cfg, self.use_imu)
+        T_w_j, vel_w_j = _predict(self._T[i], self._vel[i], bias_i, dt_s, rel_pose, pim,
+                                  prefer_imu_velocity=True)
+        values.insert(X(j), gtsam.Pose3(T_w_j))
+        if self.use_imu:
+            values.insert(V(j), vel_w_j)
+            values.insert(B(j), bias_i)
+        for fix in gnss_fixes:
+            _attach_gnss(graph, fix, i, t_i, t_us, self.cfg)
+        self._t_us.append(t_us)
+        self._T.append(T_w_j)
+        self._vel.append(vel_w_j)
+        self._bias.append(self._bias[i].copy())
+        self._cov.append(np.full((6, 6), np.nan))
+        self._update(graph, values, j)
+        return self._estimate(j)
+
+    def result(self) -> SmootherResult:
+        """All states: smoothed (full ISAM2), or as last seen inside the window (fixed lag)."""
+        n = len(self._t_us)
+        for k in range(n):
+            if self._in_window(k):
+                self._read(k)
+                if self.cfg.compute_covariances:
+                    self._cov[k] = self._backend.marginalCovariance(X(k))
+        vel = np.array(self._vel) if self.use_imu else np.full((n, 3), np.nan)
+        bias = np.array(self._bias) if self.use_imu else np.full((n, 6), np.nan)
+        return SmootherResult(np.array(self._t_us, dtype=np.int64), np.array(self._T), vel, bias,
+                              np.array(self._cov))
+
+
+def run_smoother(t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement], imu: Optional[ImuSamples],
+                 gnss: Sequence[GnssFix], init: InitialState, cfg: GraphConfig,
+                 gravity_mps2: float) -> SmootherResult:
+    """Smooth a whole sequence with the solver chosen by ``cfg.solver``.
+
+    The incremental route feeds the states in order; its relative poses must join consecutive
+    states (a missing one means IMU-only propagation for that interval).
+    """
+    if cfg.solver is SolverKind.BATCH:
+        return BatchSmoother(cfg, gravity_mps2).solve(t_us, rel_poses, imu, gnss, init)
+    t_us = _state_stamps(t_us)
+    rel_by_ij = _match_relative(t_us, rel_poses)
+    if any(j != i + 1 for (i, j) in rel_by_ij):
+        raise ValueError("incremental smoother: relative poses must join consecutive states")
+    if abs(int(t_us[0]) - init.t_us) > STAMP_TOL_US:
+        raise ValueError(f"initial state at t={init.t_us} us does not match the first state stamp "
+                         f"t={int(t_us[0])} us")
+    gnss_sorted = sorted(gnss, key=lambda f: f.t_us)
+    fix_t = np.array([f.t_us for f in gnss_sorted], dtype=np.int64)
+    smoother = IncrementalSmoother(cfg, gravity_mps2, init, use_imu=imu is not None)
+    for j in range(1, t_us.size):
+        lo = int(np.searchsorted(fix_t, t_us[j - 1], side="left" if j == 1 else "right"))
+        hi = int(np.searchsorted(fix_t, t_us[j], side="right"))
+        smoother.add_state(int(t_us[j]), rel_by_ij.get((j - 1, j)), imu, gnss_sorted[lo:hi])
+    return smoother.result()

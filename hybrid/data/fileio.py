@@ -1,0 +1,198 @@
+"""File-boundary helpers of the Boreas reader: atomic writes, stamps, numeric CSV tables.
+
+Stamps (ARCHITECTURE.md): int64 microseconds inside the project. Boreas files carry 16-digit
+microsecond stamps (file names, most CSVs) or 19-digit nanosecond stamps (some pose CSVs); the
+digit count decides the scale (<= 16 digits: µs, 19: ns truncated to µs, as ``poses.py`` does),
+here and nowhere else in the sensor readers.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from hybrid.data.poses import write_text_atomic  # noqa: F401  (the shared text writer)
+from hybrid.errors import DataError, SyncError
+
+US_DIGITS = 16
+NS_DIGITS = 19
+
+
+def write_bytes_atomic(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temp file in the same folder and ``os.replace``."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def format_stamp(t_us: int, stamp_digits: int = US_DIGITS) -> str:
+    """int64 µs -> the file text: 16-digit µs or 19-digit ns (µs * 1000)."""
+    if stamp_digits == US_DIGITS:
+        return str(int(t_us))
+    if stamp_digits == NS_DIGITS:
+        return str(int(t_us) * 1000)
+    raise ValueError(f"stamp_digits must be {US_DIGITS} or {NS_DIGITS}, got {stamp_digits}")
+
+
+def parse_stamps_us(fields: np.ndarray, path: Path, line_numbers: np.ndarray) -> np.ndarray:
+    """Integer stamp strings (N,) -> int64 µs (N,), scaled by digit count.
+
+    Raises:
+        DataError: a field is not a 16-digit µs or 19-digit ns integer (names file and line).
+    """
+    fields = np.char.strip(np.asarray(fields, dtype=str))
+    digits = np.char.isdigit(fields)
+    lengths = np.char.str_len(np.char.lstrip(fields, "0"))
+    bad = ~digits | ((lengths > US_DIGITS) & (lengths != NS_DIGITS))
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise DataError(
+            f"{path}:{int(line_numbers[i])}: stamp {str(fields[i])!r} is not an integer of <= 16 "
+            f"digits (µs) or 19 digits (ns)")
+    too_big = np.array([int(f) > np.iinfo(np.int64).max for f in fields[lengths == NS_DIGITS]])
+    if too_big.any():
+        i = int(np.nonzero(lengths == NS_DIGITS)[0][np.argmax(too_big)])
+        raise DataError(f"{path}:{int(line_numbers[i])}: stamp {str(fields[i])!r} exceeds int64 ns")
+    stamps = fields.astype(np.int64)
+    return np.where(lengths == NS_DIGITS, stamps // 1000, stamps).astype(np.int64)
+
+
+def check_increasing(t_us: np.ndarray, path: Path, line_numbers: np.ndarray, what: str) -> None:
+    """Raise SyncError naming the line where ``t_us`` stops being strictly increasing."""
+    if len(t_us) < 2:
+        return
+    step = np.diff(t_us)
+    bad = step <= 0
+    if np.any(bad):
+        i = int(np.argmax(bad)) + 1
+        kind = "duplicate" if step[i - 1] == 0 else "non-monotonic"
+        raise SyncError(
+            f"{path}:{int(line_numbers[i])}: {kind} {what} stamp {int(t_us[i])} µs after "
+            f"{int(t_us[i - 1])} µs (expected strictly increasing)")
+
+
+def read_numeric_csv(path: str | Path, header: tuple[str, ...], sensor: str,
+                     allow_empty: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Read a Boreas CSV whose first column is a stamp and the others floats.
+
+    Returns:
+        ``t_us`` (N,) int64 strictly increasing and ``values`` (N, len(header) - 1) float64, finite.
+
+    Raises:
+        DataError: missing/unreadable file, wrong header, wrong column count, non-numeric field,
+            NaN/inf, empty table (unless ``allow_empty``) — naming the file and 1-based line.
+        SyncError: non-monotonic or duplicate stamps (file and line).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{sensor} file not found: {path}")
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as err:
+        raise DataError(f"{path}: cannot read {sensor} file: {err}") from err
+    lines = text.splitlines()
+    if not lines:
+        raise DataError(f"{path}: empty {sensor} file, expected header {','.join(header)}")
+    found = tuple(h.strip() for h in lines[0].lstrip("\ufeff").split(","))
+    if found != header:
+        raise DataError(f"{path}:1: wrong {sensor} header {lines[0]!r}, expected {','.join(header)!r}")
+    ncol = len(header)
+    fast = _read_numeric_fast(lines[1:], ncol)
+    if fast is not None:
+        return fast
+    # Slow path: parse row by row to name the first bad line (or an allowed empty table).
+    rows: list[list[str]] = []
+    numbers: list[int] = []
+    for lineno, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        parts = line.split(",")
+        if len(parts) != ncol:
+            raise DataError(f"{path}:{lineno}: expected {ncol} comma-separated columns "
+                            f"({','.join(header)}), found {len(parts)}")
+        rows.append(parts)
+        numbers.append(lineno)
+    line_numbers = np.asarray(numbers, dtype=np.int64)
+    if not rows:
+        if allow_empty:
+            return np.zeros(0, np.int64), np.zeros((0, ncol - 1))
+        raise DataError(f"{path}: {sensor} file has a header but no data rows")
+    table = np.asarray(rows, dtype=str)
+    t_us = parse_stamps_us(table[:, 0], path, line_numbers)
+    try:
+        values = np.char.strip(table[:, 1:]).astype(np.float64)
+    except ValueError:
+        for r, row in enumerate(table[:, 1:]):
+            for c, field in enumerate(row):
+                try:
+                    float(field)
+                except ValueError as err:
+                    raise DataError(f"{path}:{int(line_numbers[r])}: column {header[c + 1]} is "
+                                    f"not a number: {field.strip()!r}") from err
+        raise  # pragma: no cover - numpy and float() disagree
+    finite = np.isfinite(values)
+    if not np.all(finite):
+        r, c = np.argwhere(~finite)[0]
+        raise DataError(f"{path}:{int(line_numbers[r])}: column {header[c + 1]} is "
+                        f"{values[r, c]} (expected a finite number)")
+    check_increasing(t_us, path, line_numbers, sensor)
+    return t_us, values
+
+
+def _read_numeric_fast(rows: list[str], ncol: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """Vectorised read of a well-formed table (numpy's C parser), or None if anything is off.
+
+    Only the happy path lives here; whenever the file has a defect (or no rows) the caller's
+    row-by-row parser runs and reports the defect with its line number.
+    """
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # "input contained no data" -> slow path
+            values = np.loadtxt(rows, delimiter=",", dtype=np.float64, comments=None, ndmin=2)
+            stamps = np.loadtxt(rows, delimiter=",", usecols=0, dtype=np.int64, comments=None,
+                                ndmin=1)
+    except (ValueError, UserWarning, OverflowError):
+        return None
+    if values.shape[1] != ncol or len(stamps) != len(values) or not np.all(np.isfinite(values[:, 1:])):
+        return None
+    # Stamps: <= 16 digits are µs, 19 digits are ns (same rule as parse_stamps_us).
+    is_us = (stamps >= 0) & (stamps < 10**US_DIGITS)
+    is_ns = (stamps >= 10 ** (NS_DIGITS - 1)) & (stamps <= np.iinfo(np.int64).max)
+    if not np.all(is_us | is_ns):
+        return None
+    t_us = np.where(is_ns, stamps // 1000, stamps).astype(np.int64)
+    if len(t_us) > 1 and np.any(np.diff(t_us) <= 0):
+        return None
+    return t_us, np.ascontiguousarray(values[:, 1:])
+
+
+def format_csv(header: tuple[str, ...], t_us: np.ndarray, values: np.ndarray,
+               stamp_digits: int = US_DIGITS) -> str:
+    """CSV text of a stamp column plus float columns; floats as ``repr`` (exact round trip)."""
+    lines = [",".join(header)]
+    for t, row in zip(np.asarray(t_us, dtype=np.int64), np.asarray(values, dtype=np.float64)):
+        lines.append(",".join([format_stamp(int(t), stamp_digits)] + [repr(float(v)) for v in row]))
+    return "\n".join(lines) + "\n"
+
+
+def stamp_from_filename(path: Path) -> int:
+    """``<16-digit µs>.<ext>`` -> int µs (19-digit ns names are scaled).
+
+    Raises:
+        DataError: the file name is not a 16/19-digit stamp.
+    """
+    stem = path.stem
+    if not stem.isdigit() or len(stem) not in (US_DIGITS, NS_DIGITS):
+        raise DataError(f"{path}: file name is not a 16-digit µs timestamp (e.g. "
+                        f"1628184886551599.png)")
+    return int(stem) // 1000 if len(stem) == NS_DIGITS else int(stem)

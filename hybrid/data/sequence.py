@@ -1,0 +1,298 @@
+"""One Boreas sequence folder, read lazily.
+
+Layout (DESIGN §4)::
+
+    boreas-YYYY-MM-DD-HH-MM/
+        applanix/  radar_poses.csv camera_poses.csv lidar_poses.csv gps_post_process.csv
+                   imu.csv imu_raw.csv [gnss.csv]
+        calib/     T_applanix_lidar.txt T_radar_lidar.txt T_camera_lidar.txt P_camera.txt ...
+        radar/     <t_us>.png      (required)
+        camera/    <t_us>.png      (optional)
+        metadata.yaml              (optional; written by the simulator, absent in real Boreas)
+
+Required: ``applanix/``, ``calib/``, ``radar/`` with at least one scan, and the IMU file chosen by
+``DataConfig.imu_file``. Construction only lists file names (stamps come from the 16-digit µs
+names); calibration, poses, IMU and GNSS are read on first use and cached; images are read one at
+a time on request and never cached.
+
+``metadata.yaml`` keys read here: ``weather``, ``radar.range_res_m``, ``radar.range_bins`` (or
+``radar.bins``). Anything else is kept in :attr:`BoreasSequence.metadata` untouched.
+"""
+from __future__ import annotations
+
+import functools
+import os
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from hybrid.constants import (
+    KNOWN_WEATHER,
+    RADAR_RANGE_RES_M,
+    RADAR_RANGE_RES_NEW_M,
+    RADAR_RES_CHANGE_DATE,
+)
+from hybrid.data.calib import Calibration, read_calibration
+from hybrid.data.camera import read_camera_png
+from hybrid.data.config import DataConfig, ImuFile, ImuGravity
+from hybrid.data.fileio import stamp_from_filename
+from hybrid.data.gnss import GnssFixes, read_gnss_csv
+from hybrid.data.imu import ImuData, ImuFrame, from_body, read_imu_csv, to_body
+from hybrid.data.poses import PoseTable, read_pose_csv
+from hybrid.data.radar import RadarScan, decode_radar_png
+from hybrid.errors import DataError, SyncError
+
+REQUIRED_DIRS = ("applanix", "calib", "radar")
+POSE_FILES = {
+    "radar": "radar_poses.csv",
+    "camera": "camera_poses.csv",
+    "lidar": "lidar_poses.csv",
+    "applanix": "gps_post_process.csv",
+}
+METADATA_FILE = "metadata.yaml"
+UNKNOWN_WEATHER = "unknown"
+_DATE_RE = re.compile(r"(\d{4}-\d{2}-\d{2})")
+
+
+def _list_stamped_files(folder: Path, suffix: str) -> tuple[np.ndarray, list[Path]]:
+    """Files ``<stamp><suffix>`` of ``folder``, sorted by stamp -> (stamps (N,) int64, paths)."""
+    entries = sorted(e.name for e in os.scandir(folder) if e.is_file() and e.name.endswith(suffix)
+                     and not e.name.startswith("."))
+    paths = [folder / name for name in entries]
+    stamps = np.array([stamp_from_filename(p) for p in paths], dtype=np.int64)
+    order = np.argsort(stamps, kind="stable")
+    stamps, paths = stamps[order], [paths[i] for i in order]
+    dup = np.diff(stamps) <= 0
+    if np.any(dup):
+        i = int(np.argmax(dup))
+        raise SyncError(f"{paths[i + 1]}: duplicate stamp {int(stamps[i + 1])} µs (also "
+                        f"{paths[i].name})")
+    return stamps, paths
+
+
+def radar_range_res_m(name: str, metadata: dict[str, Any], override: float | None = None) -> float:
+    """Range bin size [m] of a sequence: ``override``, else ``metadata.yaml``'s
+    ``radar.range_res_m``, else Boreas's date rule (0.0596 m before 2021-09-21, 0.04381 m from).
+
+    Raises:
+        DataError: none of the three applies (no metadata and no date in the folder name).
+    """
+    if override is not None:
+        return float(override)
+    radar_meta = metadata.get("radar") if isinstance(metadata.get("radar"), dict) else {}
+    if radar_meta.get("range_res_m") is not None:
+        value = radar_meta["range_res_m"]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+            raise DataError(f"{name}/{METADATA_FILE}: radar.range_res_m must be a number > 0 m, "
+                            f"got {value!r}")
+        return float(value)
+    match = _DATE_RE.search(name)
+    if match is None:
+        raise DataError(f"{name}: cannot tell the radar range resolution: no {METADATA_FILE} "
+                        f"radar.range_res_m and no YYYY-MM-DD date in the folder name")
+    return RADAR_RANGE_RES_NEW_M if match.group(1) >= RADAR_RES_CHANGE_DATE else RADAR_RANGE_RES_M
+
+
+class BoreasSequence:
+    """Lazy reader of one Boreas sequence folder (see the module docstring for the layout).
+
+    Attributes:
+        root: the sequence folder.
+        cfg: reader settings.
+        radar_stamps_us: (N_radar,) int64 scan stamps from the file names, increasing.
+        camera_stamps_us: (N_camera,) int64 image stamps (empty without ``camera/``).
+    """
+
+    def __init__(self, root: str | Path, cfg: DataConfig | None = None) -> None:
+        self.root = Path(root)
+        self.cfg = cfg if cfg is not None else DataConfig()
+        if not self.root.is_dir():
+            raise DataError(f"{self.root}: sequence folder not found")
+        for sub in REQUIRED_DIRS:
+            if not (self.root / sub).is_dir():
+                raise DataError(f"{self.root / sub}: required folder not found (a Boreas "
+                                f"sequence has {', '.join(d + '/' for d in REQUIRED_DIRS)})")
+        if not self.imu_path.is_file():
+            raise DataError(f"{self.imu_path}: IMU file not found (data.imu_file = "
+                            f"{self.cfg.imu_file.value})")
+        self.radar_stamps_us, self._radar_paths = _list_stamped_files(self.root / "radar", ".png")
+        if len(self.radar_stamps_us) == 0:
+            raise DataError(f"{self.root / 'radar'}: no radar scans (<t_us>.png)")
+        camera_dir = self.root / "camera"
+        if camera_dir.is_dir():
+            self.camera_stamps_us, self._camera_paths = _list_stamped_files(camera_dir, ".png")
+        else:
+            self.camera_stamps_us, self._camera_paths = np.zeros(0, np.int64), []
+        self._poses: dict[str, PoseTable] = {}
+
+    def __repr__(self) -> str:
+        return (f"BoreasSequence({str(self.root)!r}, radar={len(self.radar_stamps_us)}, "
+                f"camera={len(self.camera_stamps_us)})")
+
+    def __len__(self) -> int:
+        return int(len(self.radar_stamps_us))
+
+    @property
+    def name(self) -> str:
+        return self.root.name
+
+    # --- metadata -----------------------------------------------------------------------------
+
+    @functools.cached_property
+    def metadata(self) -> dict[str, Any]:
+        """Contents of ``metadata.yaml`` (``{}`` when absent, as in real Boreas)."""
+        path = self.root / METADATA_FILE
+        if not path.is_file():
+            return {}
+        try:
+            data = yaml.safe_load(path.read_text())
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+            raise DataError(f"{path}: not readable YAML: {err}") from err
+        if data is None:
+            return {}
+        if not isinstance(data, dict):
+            raise DataError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
+        return data
+
+    @property
+    def weather(self) -> str:
+        """Weather from ``metadata.yaml``, else the known-sequence table, else ``"unknown"``."""
+        value = self.metadata.get("weather")
+        if value is not None:
+            return str(value)
+        return KNOWN_WEATHER.get(self.name, UNKNOWN_WEATHER)
+
+    @functools.cached_property
+    def range_res_m(self) -> float:
+        """Radar range bin size [m] (see :func:`radar_range_res_m`)."""
+        return radar_range_res_m(self.name, self.metadata, self.cfg.radar_range_res_m)
+
+    @property
+    def radar_bins(self) -> int | None:
+        """Number of range bins declared by ``metadata.yaml`` (None when unknown)."""
+        radar_meta = self.metadata.get("radar")
+        if not isinstance(radar_meta, dict):
+            return None
+        value = radar_meta.get("range_bins", radar_meta.get("bins"))
+        return int(value) if isinstance(value, int) and not isinstance(value, bool) else None
+
+    # --- calibration, poses, IMU, GNSS (read once, cached) ------------------------------------
+
+    @functools.cached_property
+    def calib(self) -> Calibration:
+        return read_calibration(self.root / "calib")
+
+    def pose_path(self, sensor: str) -> Path:
+        if sensor not in POSE_FILES:
+            raise DataError(f"{self.name}: unknown pose sensor {sensor!r}, expected one of "
+                            f"{sorted(POSE_FILES)}")
+        return self.root / "applanix" / POSE_FILES[sensor]
+
+    def has_poses(self, sensor: str) -> bool:
+        return self.pose_path(sensor).is_file()
+
+    def poses(self, sensor: str = "radar") -> PoseTable:
+        """Ground-truth poses ``T_enu_<sensor>``; sensor in radar/camera/lidar/applanix.
+
+        Raises:
+            DataError: the pose file is missing or malformed (names it).
+        """
+        if sensor not in self._poses:
+            path = self.pose_path(sensor)
+            if not path.is_file():
+                raise DataError(f"{path}: ground-truth pose file not found")
+            self._poses[sensor] = read_pose_csv(path)
+        return self._poses[sensor]
+
+    @property
+    def imu_path(self) -> Path:
+        return self.root / "applanix" / f"{self.cfg.imu_file.value}.csv"
+
+    @functools.cached_property
+    def _imu_file(self) -> ImuData:
+        if self.cfg.imu_file is ImuFile.IMU_RAW:
+            return read_imu_csv(self.imu_path, frame=ImuFrame.IMU, gravity_included=True)
+        return read_imu_csv(self.imu_path, frame=ImuFrame.APPLANIX,
+                            gravity_included=self.cfg.imu_gravity is ImuGravity.INCLUDED)
+
+    @functools.cached_property
+    def _imu_body(self) -> ImuData:
+        return to_body(self._imu_file, self.calib)
+
+    def imu(self, frame: ImuFrame | str = ImuFrame.APPLANIX) -> ImuData:
+        """IMU samples of the configured file (read once).
+
+        Args:
+            frame: ``applanix`` (default: the body frame the network and the graph use; raw
+                samples are rotated with ``calib.T_applanix_imu``) or ``imu`` (raw IMU frame).
+                ``ImuData.frame`` and ``ImuData.gravity_included`` say what was returned.
+        """
+        frame = ImuFrame(frame)
+        if self._imu_file.frame is frame:
+            return self._imu_file  # as stored: no calibration needed
+        if frame is ImuFrame.APPLANIX:
+            return self._imu_body
+        return from_body(self._imu_file, self.calib)
+
+    @property
+    def imu_stamps_us(self) -> np.ndarray:
+        """(N,) int64 stamps of the configured IMU file [µs]."""
+        return self._imu_file.t_us
+
+    def imu_body(self) -> ImuData:
+        """Same as ``imu("applanix")``."""
+        return self._imu_body
+
+    @property
+    def gnss_path(self) -> Path:
+        return self.root / "applanix" / "gnss.csv"
+
+    def gnss(self) -> GnssFixes | None:
+        """GNSS fixes from ``applanix/gnss.csv``, or None when the sequence has none."""
+        if not self.gnss_path.is_file():
+            return None
+        if not hasattr(self, "_gnss"):
+            self._gnss = read_gnss_csv(self.gnss_path)
+        return self._gnss
+
+    # --- images (never cached) ----------------------------------------------------------------
+
+    def radar_path(self, i: int) -> Path:
+        return self._radar_paths[i]
+
+    def camera_path(self, i: int) -> Path:
+        return self._camera_paths[i]
+
+    def load_radar(self, i: int) -> RadarScan:
+        """Decode radar scan ``i`` (file order)."""
+        return decode_radar_png(self._radar_paths[i], self.range_res_m, self.radar_bins)
+
+    def load_camera(self, i: int, height: int | None = None, width: int | None = None) -> np.ndarray:
+        """Camera image ``i`` as (H, W, 3) uint8 RGB at the configured (or given) size."""
+        return read_camera_png(self._camera_paths[i], height or self.cfg.camera_height,
+                               width or self.cfg.camera_width)
+
+
+def is_sequence_dir(path: Path) -> bool:
+    """Whether ``path`` looks like a Boreas sequence (has ``applanix/`` and ``radar/``)."""
+    return (path / "applanix").is_dir() and (path / "radar").is_dir()
+
+
+def find_sequences(root: str | Path) -> list[Path]:
+    """Sequence folders in ``root`` (sorted by name); ``root`` itself if it is one.
+
+    Raises:
+        DataError: ``root`` is missing or holds no sequence.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        raise DataError(f"{root}: folder not found")
+    if is_sequence_dir(root):
+        return [root]
+    found = sorted(p for p in root.iterdir() if p.is_dir() and is_sequence_dir(p))
+    if not found:
+        raise DataError(f"{root}: no Boreas sequence found (folders with applanix/ and radar/)")
+    return found

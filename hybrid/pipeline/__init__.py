@@ -1,0 +1,1 @@
+"""End-to-end pipeline: network inference over sequences, smoothing, evaluation, streaming."""

@@ -1,0 +1,179 @@
+"""Run RaCI-Net over a whole sequence, in order, carrying the temporal state.
+
+Shared by training validation, ``hybrid run-sequence`` and ``hybrid evaluate``. Frames are fed in
+chunks of consecutive frames (each scan/image encoded once per chunk); the LSTM state is carried
+from chunk to chunk and reset after a gap (frames spanning a radar/IMU gap are dropped by the
+reader, so the state would otherwise bridge an unseen interval).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from hybrid.data.config import DataConfig
+from hybrid.data.dataset import FrameWindowDataset
+from hybrid.data.frames import EstimationFrame
+from hybrid.data.sequence import BoreasSequence
+from hybrid.errors import DataError
+from hybrid.geometry import compose_relative, vec_to_pose
+from hybrid.trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class SequencePrediction:
+    """Network outputs for every estimation frame of a sequence (network component order).
+
+    pose ``(N, 6)`` ``[x, y, z, roll, pitch, yaw]`` of ``T_k_k1`` (m, rad) in the target frame;
+    cov ``(N, 6, 6)`` in the same order; masks ``{name: (N, D)}``; flags ``(N, 2)``
+    ``[camera_valid, radar_valid]``.
+    """
+
+    frames: list[EstimationFrame]
+    pose: np.ndarray
+    cov: np.ndarray
+    masks: dict[str, np.ndarray]
+    flags: np.ndarray
+
+    @property
+    def t0_us(self) -> np.ndarray:
+        return np.array([f.t0_us for f in self.frames], dtype=np.int64)
+
+    @property
+    def t1_us(self) -> np.ndarray:
+        return np.array([f.t1_us for f in self.frames], dtype=np.int64)
+
+
+def _to_device(item: dict, device: torch.device) -> dict:
+    return {k: (v[None].to(device) if isinstance(v, torch.Tensor) else v) for k, v in item.items()}
+
+
+def _runs(frames: list[EstimationFrame]) -> list[tuple[int, int]]:
+    """[start, end) index ranges of consecutive frames (split where a frame follows a gap)."""
+    runs, start = [], 0
+    for i in range(1, len(frames) + 1):
+        if i == len(frames) or frames[i].follows_gap or frames[i].t0_us != frames[i - 1].t1_us:
+            runs.append((start, i))
+            start = i
+    return runs
+
+
+@torch.no_grad()
+def predict_sequence(model: torch.nn.Module, sequence: BoreasSequence | str,
+                     data_cfg: DataConfig, device: torch.device | str = "cpu",
+                     chunk: int = 16, progress: bool = False) -> SequencePrediction:
+    """Network relative poses and covariances for every frame of ``sequence``, in order."""
+    device = torch.device(device)
+    ds = FrameWindowDataset([sequence], data_cfg, window=1, stride=1)
+    frames = ds.frames[0]
+    if not frames:
+        raise DataError(f"{ds.sequences[0].root}: no estimation frames (need >= 2 radar scans "
+                        "with IMU and ground truth)")
+    model.eval()
+    poses, covs, flags = [], [], []
+    masks: dict[str, list[np.ndarray]] = {}
+    chunks = [(s, min(chunk, e - s)) for a, e in _runs(frames) for s in range(a, e, chunk)]
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(frames), desc=f"network {ds.sequences[0].name}", unit="frame")
+    state, last_end = None, None
+    for start, n in chunks:
+        if last_end != start:  # a new run: reset the temporal state
+            state = None
+        batch = _to_device(ds.load_window(0, start, n), device)
+        out = model(batch["radar"], batch["camera"], batch["imu"],
+                    camera_valid=batch["camera_valid"], radar_valid=batch["radar_valid"],
+                    state=state)
+        state = out.state
+        poses.append(out.pose[0].double().cpu().numpy())
+        covs.append(out.cov[0].double().cpu().numpy())
+        flags.append(out.flags[0].cpu().numpy())
+        for name, m in out.masks.items():
+            masks.setdefault(name, []).append(m[0].float().cpu().numpy())
+        last_end = start + n
+        if bar is not None:
+            bar.update(n)
+    if bar is not None:
+        bar.close()
+    return SequencePrediction(
+        frames=frames,
+        pose=np.concatenate(poses),
+        cov=np.concatenate(covs),
+        masks={k: np.concatenate(v) for k, v in masks.items()},
+        flags=np.concatenate(flags),
+    )
+
+
+def compose_open_loop(frames: list[EstimationFrame], pose_vec: np.ndarray,
+                      T_w_0: np.ndarray | None = None) -> Trajectory:
+    """Chain relative poses ``(N, 6)`` into a trajectory at the radar stamps.
+
+    Across a dropped interval (a frame whose t0 is not the previous t1) the previous relative
+    pose is repeated, scaled to the interval length in whole frames (constant velocity): the
+    open-loop trajectory has no other information there.
+    """
+    T_rel = vec_to_pose(pose_vec)
+    stamps = [frames[0].t0_us]
+    rels = []
+    for i, f in enumerate(frames):
+        if f.t0_us != stamps[-1]:
+            # constant-velocity bridge from the last frame
+            rels.append(rels[-1] if rels else np.eye(4))
+            stamps.append(f.t0_us)
+        rels.append(T_rel[i])
+        stamps.append(f.t1_us)
+    T = compose_relative(np.eye(4) if T_w_0 is None else T_w_0, np.stack(rels))
+    return Trajectory(t_us=np.asarray(stamps, dtype=np.int64), T_world_sensor=T)
+
+
+def ground_truth_trajectory(sequence: BoreasSequence, t_us: np.ndarray,
+                            pose_frame: str = "radar") -> Trajectory:
+    """Ground truth at radar stamps ``t_us`` from ``applanix/radar_poses.csv`` (interpolated).
+
+    ``pose_frame="applanix"`` maps it to the body frame: ``T_enu_b = T_enu_r @ inv(T_b_r)``.
+    """
+    T_enu_radar = sequence.poses("radar").interpolate(np.asarray(t_us, dtype=np.int64))
+    if pose_frame == "applanix":
+        T_enu_radar = T_enu_radar @ np.linalg.inv(sequence.calib.T_applanix_radar)
+    return Trajectory(t_us=np.asarray(t_us, dtype=np.int64), T_world_sensor=T_enu_radar)
+
+
+def resolve_device(name: str | None) -> torch.device:
+    """``None``/``auto``: CUDA when present, else CPU."""
+    if name in (None, "auto"):
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+def load_model(checkpoint: str | Path, device: torch.device | str = "cpu",
+               overrides: tuple[str, ...] = (), config_path: str | Path | None = None):
+    """A trained RaCI-Net and its config from a checkpoint.
+
+    The checkpoint's config is the base; ``config_path``'s ``graph:`` section and ``overrides``
+    (``--set``) apply on top. Overrides of ``model.*`` or size fields of ``data.*`` that would
+    not fit the stored weights are rejected by the strict state_dict load.
+
+    Returns:
+        (model in eval mode on ``device``, Config, Checkpoint)
+    """
+    from hybrid.config import Config, config_from_dict, config_to_dict
+    from hybrid.configio import merge, parse_overrides, read_yaml
+    from hybrid.train.checkpoint import load_checkpoint, load_model_state
+    from network.raci_net import RaciNet
+
+    ckpt = load_checkpoint(checkpoint, map_location="cpu")
+    raw = config_to_dict(ckpt.config)
+    if config_path is not None:
+        extra = read_yaml(config_path)
+        if "graph" in extra:
+            raw = merge(raw, {"graph": extra["graph"]})
+    raw = merge(raw, parse_overrides(list(overrides)))
+    cfg: Config = config_from_dict(raw)
+    model = RaciNet(cfg.model)
+    load_model_state(model, ckpt, checkpoint)
+    model.to(torch.device(device)).eval()
+    return model, cfg, ckpt

@@ -1,0 +1,165 @@
+"""Network relative poses + IMU (+ GNSS) -> GTSAM smoother -> trajectories, in one place.
+
+Used by ``hybrid run-sequence``, ``hybrid evaluate`` and the graph tests with the
+perturbed-ground-truth source. All trajectories come out in the radar frame at the radar
+stamps (the frame the network predicts in and the KITTI metric is computed in).
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from graphs.config import GraphConfig, SolverKind
+from graphs.smoother import InitialState, run_smoother
+from graphs.types import GnssFix, ImuSamples, RelativePoseMeasurement, SmootherResult
+from hybrid.bridge import network_to_measurement
+from hybrid.constants import GRAVITY_MPS2
+from hybrid.data.config import DataConfig, PoseFrame
+from hybrid.data.sequence import BoreasSequence
+from hybrid.errors import GraphError
+from hybrid.geometry import inverse, se3_log
+from hybrid.metrics import ate, kitti_metrics
+from hybrid.pipeline.inference import compose_open_loop, ground_truth_trajectory
+from hybrid.pipeline.sources import RelativePoses
+from hybrid.trajectory import Trajectory
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class GnssOptions:
+    """GNSS used by the smoother: the sequence's ``applanix/gnss.csv``, or fixes derived from
+    the post-processed ground truth (real Boreas has no raw GNSS file) at ``rate_hz`` with
+    white noise ``sigma_m`` per axis (seeded) when ``derive`` is set or the file is absent."""
+
+    derive: bool = False
+    rate_hz: float = 1.0
+    sigma_m: float = 1.5
+    seed: int = 0
+
+
+@dataclass
+class SmoothingOutput:
+    """Everything a run produces, in the radar frame at the radar stamps."""
+
+    ground_truth: Trajectory
+    open_loop: Trajectory
+    smoothed: Trajectory
+    smoothed_result: SmootherResult  # body frame, with marginals [rot, trans]
+    graph_seconds: float
+    gnss_fixes: list[GnssFix]
+
+
+def body_measurements(rel: RelativePoses, sequence: BoreasSequence, data_cfg: DataConfig
+                      ) -> list[RelativePoseMeasurement]:
+    """Per-frame network outputs -> body-frame GTSAM measurements (through hybrid.bridge)."""
+    T_b_r = (sequence.calib.T_applanix_radar if data_cfg.pose_frame is PoseFrame.RADAR
+             else np.eye(4))
+    out = []
+    for k, f in enumerate(rel.frames):
+        out.append(network_to_measurement(rel.pose[k], rel.cov[k], T_b_r, f.t0_us, f.t1_us))
+    return out
+
+
+def imu_samples(sequence: BoreasSequence) -> tuple[ImuSamples, float]:
+    """Body-frame IMU samples and the gravity magnitude the preintegration must use."""
+    imu = sequence.imu_body()
+    gravity = GRAVITY_MPS2 if imu.gravity_included else 0.0
+    return ImuSamples(imu.t_us, imu.acc, imu.omega), gravity
+
+
+def gnss_fixes(sequence: BoreasSequence, opts: GnssOptions) -> list[GnssFix]:
+    """GNSS fixes for the smoother (see :class:`GnssOptions`)."""
+    fixes = None if opts.derive else sequence.gnss()
+    if fixes is not None:
+        return [GnssFix(int(t), p, s) for t, p, s in zip(fixes.t_us, fixes.pos_enu,
+                                                         fixes.sigma_enu_m)]
+    # Derived from ground truth: the Applanix origin, so no lever arm applies.
+    table = sequence.poses("radar")
+    step = int(round(1e6 / opts.rate_hz))
+    t = np.arange(int(table.t_us[0]), int(table.t_us[-1]), step, dtype=np.int64)
+    T_enu_b = table.interpolate(t) @ inverse(sequence.calib.T_applanix_radar)
+    rng = np.random.default_rng(opts.seed)
+    pos = T_enu_b[:, :3, 3] + rng.normal(0.0, opts.sigma_m, (len(t), 3))
+    log.info("GNSS: %d fixes derived from ground truth (%.1f Hz, sigma %.2f m)", len(t),
+             opts.rate_hz, opts.sigma_m)
+    return [GnssFix(int(ti), p, np.full(3, opts.sigma_m)) for ti, p in zip(t, pos)]
+
+
+def _graph_config(cfg: GraphConfig, sequence: BoreasSequence, mode: str, gnss: GnssOptions | None
+                  ) -> GraphConfig:
+    changes = {"solver": SolverKind(mode)}
+    if gnss is not None and not gnss.derive and sequence.gnss() is not None:
+        # A simulated sequence records its antenna lever arm; real files state it in calib docs.
+        arm = (sequence.metadata.get("gnss", {}) or {}).get("lever_arm_b_m")
+        if arm is not None:
+            changes["gnss_lever_arm_m"] = tuple(float(a) for a in arm)
+    return dataclasses.replace(cfg, **changes)
+
+
+def smooth(sequence: BoreasSequence, rel: RelativePoses, data_cfg: DataConfig,
+           graph_cfg: GraphConfig, mode: str = "batch", gnss: GnssOptions | None = None,
+           use_imu: bool = True) -> SmoothingOutput:
+    """Open-loop composition and factor-graph smoothing of one sequence's relative poses."""
+    frames = rel.frames
+    stamps = np.unique(np.array([f.t0_us for f in frames] + [f.t1_us for f in frames],
+                                dtype=np.int64))
+    gt = ground_truth_trajectory(sequence, stamps, "radar")
+    T_b_r = sequence.calib.T_applanix_radar
+    T_w_b0 = gt.T_world_sensor[0] @ inverse(T_b_r)
+    meas = body_measurements(rel, sequence, data_cfg)
+    # Initial velocity from the first relative pose (no ground-truth velocity is used).
+    m0 = meas[0]
+    vel0 = T_w_b0[:3, :3] @ m0.T_i_j[:3, 3] / ((m0.t1_us - m0.t0_us) * 1e-6)
+    init = InitialState.make(int(stamps[0]), T_w_b0, vel0)
+    imu, gravity = imu_samples(sequence) if use_imu else (None, GRAVITY_MPS2)
+    fixes = gnss_fixes(sequence, gnss) if gnss is not None else []
+    cfg = _graph_config(graph_cfg, sequence, mode, gnss)
+    n_gaps = len(stamps) - 1 - len(frames)
+    if n_gaps:
+        log.warning("%s: %d radar interval(s) without a network relative pose: propagated with "
+                    "the IMU only", sequence.name, n_gaps)
+    t_start = time.perf_counter()
+    try:
+        result = run_smoother(stamps, meas, imu, fixes, init, cfg, gravity)
+    except ValueError as err:
+        raise GraphError(f"{sequence.name}: smoothing failed: {err}") from err
+    graph_seconds = time.perf_counter() - t_start
+    smoothed = Trajectory(t_us=result.t_us, T_world_sensor=result.T_w_b @ T_b_r)
+    open_loop = compose_open_loop(frames, rel.pose, T_w_0=gt.T_world_sensor[0])
+    return SmoothingOutput(ground_truth=gt, open_loop=open_loop, smoothed=smoothed,
+                           smoothed_result=result, graph_seconds=graph_seconds, gnss_fixes=fixes)
+
+
+def pose_nees(result: SmootherResult, gt_body: np.ndarray, skip_first: int = 1) -> float:
+    """Average NEES of the smoother's marginal pose covariances against ground truth.
+
+    Error ``e = Log(T_est^-1 T_gt)`` in GTSAM's tangent order ``[rot, trans]`` (body frame,
+    matching the marginals); NEES_k = e_k^T Σ_k^-1 e_k; consistent covariances give 6 on
+    average. The first state (fixed by the prior) is skipped.
+    """
+    vals = []
+    for k in range(skip_first, len(result.t_us)):
+        cov = result.cov_rot_trans[k]
+        if not np.all(np.isfinite(cov)):
+            continue
+        e = se3_log(inverse(result.T_w_b[k]) @ gt_body[k])
+        vals.append(float(e @ np.linalg.solve(cov, e)))
+    return float(np.mean(vals)) if vals else float("nan")
+
+
+def trajectory_metrics(gt: Trajectory, est: Trajectory) -> dict:
+    """KITTI (3-D; when the sequence is >= 100 m) and ATE of one trajectory."""
+    out: dict = {}
+    if gt.path_length_m() >= 100.0:
+        out.update(kitti_metrics(gt, est, dim=3).to_dict())
+    else:
+        out.update(t_err_pct=None, r_err_deg_per_m=None, r_err_deg_per_100m=None, per_length=[])
+    a = ate(gt, est)
+    out["ate_m"] = a.rmse_m
+    out["ate_anchored_m"] = a.rmse_anchored_m
+    return out

@@ -1,0 +1,406 @@
+"""Write one simulated sequence in the exact Boreas layout (plus ``metadata.yaml``).
+
+Layout written (DESIGN §4; read back unchanged by :class:`hybrid.data.sequence.BoreasSequence`)::
+
+    boreas-sim-<weather>-<trajectory>-s<seed>/
+        applanix/ radar_poses.csv (19-digit ns stamps, as Boreas) camera_poses.csv
+                  lidar_poses.csv gps_post_process.csv (200 Hz, Applanix frame)
+                  imu_raw.csv (raw IMU frame, gravity included) imu.csv (Applanix, gravity removed)
+                  gnss.csv
+        calib/    T_applanix_lidar.txt T_radar_lidar.txt T_camera_lidar.txt P_camera.txt
+                  T_applanix_imu.txt
+        radar/    <t_us>.png   one per 4 Hz revolution, stamped at azimuth 199
+        camera/   <t_us>.png   10 Hz, stamped at mid-exposure
+        metadata.yaml
+
+Timing over the piece ``[t0, t1]`` of the motion: radar revolution ``k`` starts at
+``t0 + k / radar_hz``; camera image ``j`` is exposed around ``t0 + 50 ms + j / camera_hz``; IMU
+and ``gps_post_process`` on the 200 Hz grid from ``t0``. Ground-truth pose files are evaluated at
+the stamps written in the sensor files (with a jitter fault, the reported ones).
+
+Determinism: every frame draws from its own generator ``sensor_rng(seed, sensor, index)``, so
+the bytes do not depend on the number of worker processes, and no wall clock is recorded.
+Atomicity: everything is written into a hidden temporary folder beside the target, renamed
+into place at the end.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import re
+import shutil
+import tempfile
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from hybrid import __version__
+from hybrid.configio import to_dict
+from hybrid.constants import GT_HZ, IMU_HZ
+from hybrid.data.calib import Calibration, write_calibration
+from hybrid.data.camera import write_camera_png
+from hybrid.data.gnss import write_gnss_csv
+from hybrid.data.imu import ImuData, write_imu_csv
+from hybrid.data.poses import PoseTable, write_pose_csv
+from hybrid.data.radar import RadarScan, encode_radar_png
+from hybrid.errors import SimulationError
+from hybrid.sim.calibration import sim_calibration
+from hybrid.sim.config import BlackoutMode, FaultConfig, SimConfig, sensor_rng
+from hybrid.sim.faults import (camera_blackout, corrupt_index, dropped_radar_scans, imu_keep,
+                               jitter_stamps, truncate_file)
+from hybrid.sim.gnss import simulate_gnss
+from hybrid.sim.imu import simulate_imu
+from hybrid.sim.motion import Motion
+
+log = logging.getLogger(__name__)
+
+METADATA_FILE = "metadata.yaml"
+CAMERA_PHASE_US = 50_000  # first camera exposure centre after the piece start [us]
+LIDAR_PHASE_US = 20_000  # first lidar pose after the piece start [us]
+ROUTE_HZ = 5.0  # pose rate of the route handed to World.generate [Hz]
+_RADAR_STAMP_DIGITS = 19  # Boreas radar_poses.csv uses nanosecond stamps
+
+
+# --- trajectory specs ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TrajectorySpec:
+    """``boreas-demo:SEQ:START_M:LENGTH_M`` or ``procedural[:LENGTH_M]``."""
+
+    kind: str  # "boreas-demo" | "procedural"
+    length_m: float
+    seq: str = ""
+    start_m: float = 0.0
+
+    def __str__(self) -> str:
+        if self.kind == "procedural":
+            return f"procedural:{self.length_m:g}"
+        return f"boreas-demo:{self.seq}:{self.start_m:g}:{self.length_m:g}"
+
+    @property
+    def tag(self) -> str:
+        """Short file-name-safe form, e.g. ``proc1000`` or ``demo20210805-500-1000``."""
+        if self.kind == "procedural":
+            return f"proc{self.length_m:g}"
+        date = re.sub(r"[^0-9]", "", self.seq)[:8]
+        return f"demo{date}-{self.start_m:g}-{self.length_m:g}"
+
+
+DEFAULT_PROCEDURAL_M = 1000.0
+
+
+def parse_trajectory_spec(spec: str) -> TrajectorySpec:
+    """Parse a trajectory spec string.
+
+    Raises:
+        SimulationError: unknown kind, wrong number of fields, non-numeric or non-positive lengths.
+    """
+    valid = "boreas-demo:SEQ:START_M:LENGTH_M or procedural[:LENGTH_M]"
+    parts = str(spec).strip().split(":")
+    try:
+        if parts[0] == "procedural" and len(parts) in (1, 2):
+            length = float(parts[1]) if len(parts) == 2 else DEFAULT_PROCEDURAL_M
+            if not length > 0:
+                raise ValueError("length")
+            return TrajectorySpec("procedural", length)
+        if parts[0] == "boreas-demo" and len(parts) == 4:
+            start, length = float(parts[2]), float(parts[3])
+            if not (start >= 0 and length > 0):
+                raise ValueError("range")
+            return TrajectorySpec("boreas-demo", length, parts[1], start)
+    except ValueError as err:
+        raise SimulationError(f"trajectory spec {spec!r}: lengths must be numbers, START_M >= 0 "
+                              f"and LENGTH_M > 0 [m]; expected {valid}") from err
+    raise SimulationError(f"trajectory spec {spec!r}: expected {valid}")
+
+
+def make_motion(spec: TrajectorySpec | str, seed: int, demo_root: str | Path | None = None) -> Motion:
+    """The :class:`Motion` of a trajectory spec (procedural drives depend on ``seed``)."""
+    spec = parse_trajectory_spec(spec) if isinstance(spec, str) else spec
+    if spec.kind == "procedural":
+        return Motion.procedural(seed, spec.length_m)
+    return Motion.from_boreas_demo(spec.seq, spec.start_m, spec.length_m, demo_root)
+
+
+def sequence_name(spec: TrajectorySpec | str, weather: str, seed: int) -> str:
+    """Folder name ``boreas-sim-<weather>-<trajectory tag>-s<seed>``."""
+    spec = parse_trajectory_spec(spec) if isinstance(spec, str) else spec
+    return f"boreas-sim-{weather}-{spec.tag}-s{int(seed)}"
+
+
+# --- ground truth ---------------------------------------------------------------------------
+
+def sensor_pose_table(motion: Motion, t_us: np.ndarray, T_applanix_sensor: np.ndarray) -> PoseTable:
+    """Ground truth of a sensor rigidly mounted at ``T_applanix_sensor`` at stamps ``t_us`` (N,).
+
+    ``vel_enu`` is the velocity of the sensor origin, ``v + R_enu_b (omega_b x r_b)``;
+    ``omega_sensor = R_applanix_sensor^T omega_b``.
+    """
+    t_us = np.asarray(t_us, dtype=np.int64)
+    T_b = motion.pose(t_us)
+    R_b_s, r_b = T_applanix_sensor[:3, :3], T_applanix_sensor[:3, 3]
+    omega_b = motion.omega_b(t_us)
+    vel = motion.velocity_enu(t_us) + np.einsum("nij,nj->ni", T_b[:, :3, :3], np.cross(omega_b, r_b))
+    return PoseTable(t_us, T_b @ T_applanix_sensor, vel, omega_b @ R_b_s)
+
+
+# --- per-sensor frame writers (run in the parent or in worker processes) ----------------------
+
+@dataclass(frozen=True)
+class _Job:
+    """What a worker needs to render frames; pickled once per worker process."""
+
+    root: Path
+    seed: int
+    motion: Motion
+    world: Any
+    weather: Any
+    cfg: SimConfig
+    calib: Calibration
+    K: np.ndarray
+    faults: FaultConfig
+
+
+_WORKER_JOB: _Job | None = None
+_WORKER_SIMS: dict[str, Any] = {}
+
+
+def _init_worker(job: _Job) -> None:
+    global _WORKER_JOB
+    _WORKER_JOB = job
+    _WORKER_SIMS.clear()
+
+
+def _simulator(job: _Job, sensor: str) -> Any:
+    if sensor not in _WORKER_SIMS:
+        if sensor == "radar":
+            from hybrid.sim.radar import RadarSimulator
+
+            _WORKER_SIMS[sensor] = RadarSimulator(job.world, job.cfg.radar, job.weather,
+                                                  job.calib.T_applanix_radar)
+        else:
+            from hybrid.sim.camera import CameraSimulator
+
+            _WORKER_SIMS[sensor] = CameraSimulator(job.world, job.cfg.camera, job.weather, job.K,
+                                                   job.calib.T_applanix_camera)
+    return _WORKER_SIMS[sensor]
+
+
+def _write_radar(job: _Job, k: int, t_first_us: int, offset_us: int) -> int:
+    """Render revolution ``k`` and write it; returns the written (reported) scan stamp."""
+    scan = _simulator(job, "radar").scan(job.motion.pose, int(t_first_us), sensor_rng(job.seed, "radar", k))
+    if offset_us:
+        scan = RadarScan.from_azimuths(scan.azimuth_t_us + offset_us, scan.encoder, scan.power,
+                                       scan.range_res_m, scan.valid)
+    encode_radar_png(job.root / "radar" / f"{scan.t_us}.png", scan)
+    return int(scan.t_us)
+
+
+def _write_camera(job: _Job, j: int, t_true_us: int, t_name_us: int, black: bool) -> None:
+    cfg = job.cfg.camera
+    if black:
+        rgb = np.zeros((cfg.height, cfg.width, 3), np.uint8)
+    else:
+        T_enu_camera = job.motion.pose(np.array([t_true_us]))[0] @ job.calib.T_applanix_camera
+        rgb = _simulator(job, "camera").render(T_enu_camera, int(t_true_us), sensor_rng(job.seed, "camera", j))
+    write_camera_png(job.root / "camera" / f"{t_name_us}.png", rgb)
+
+
+def _run_task(task: tuple[str, list[tuple]]) -> list[int]:
+    sensor, items = task
+    job = _WORKER_JOB
+    assert job is not None, "worker not initialised"
+    if sensor == "radar":
+        return [_write_radar(job, *it) for it in items]
+    for it in items:
+        _write_camera(job, *it)
+    return []
+
+
+def _render_frames(job: _Job, radar_items: list[tuple], camera_items: list[tuple],
+                   workers: int) -> list[int]:
+    """Write all radar and camera frames; returns the radar stamps in scan order."""
+    if workers <= 1:
+        _init_worker(job)
+        stamps = _run_task(("radar", radar_items))
+        _run_task(("camera", camera_items))
+        return stamps
+    # Interleaved chunks keep both sensors busy on every worker; results keep scan order.
+    n_chunks = 4 * workers
+    tasks = [("radar", radar_items[i::n_chunks]) for i in range(n_chunks)]
+    tasks += [("camera", camera_items[i::n_chunks]) for i in range(n_chunks)]
+    tasks = [t for t in tasks if t[1]]
+    with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker, initargs=(job,)) as ex:
+        results = list(ex.map(_run_task, tasks))
+    by_k: dict[int, int] = {}
+    for (sensor, items), res in zip(tasks, results):
+        if sensor == "radar":
+            by_k.update({it[0]: stamp for it, stamp in zip(items, res)})
+    return [by_k[it[0]] for it in radar_items]
+
+
+# --- the sequence ---------------------------------------------------------------------------
+
+def _imu_subset(imu: ImuData, keep: np.ndarray) -> ImuData:
+    return ImuData(imu.t_us[keep], imu.omega[keep], imu.acc[keep], imu.frame, imu.gravity_included)
+
+
+def _metadata(name: str, spec: TrajectorySpec, weather_name: str, strength: float, seed: int,
+              cfg: SimConfig, motion: Motion, faults: FaultConfig, weather: Any,
+              n_radar: int, n_camera: int, dropped: list[int], corrupted: list[str],
+              length_m: float) -> dict[str, Any]:
+    return {
+        "format": "boreas-sim",
+        "name": name,
+        "code_version": __version__,
+        "weather": weather_name,
+        "strength": float(strength),
+        "seed": int(seed),
+        "trajectory": str(spec),
+        "t0_us": int(motion.t0_us),
+        "t1_us": int(motion.t1_us),
+        "length_m": round(float(length_m), 3),
+        "radar": {**to_dict(cfg.radar), "scans": n_radar},
+        "camera": {**to_dict(cfg.camera), "images": n_camera},
+        "imu": {"rate_hz": IMU_HZ, "imu_raw": "raw IMU frame (calib/T_applanix_imu), gravity included",
+                "imu": "Applanix frame, gravity removed", **to_dict(cfg.imu)},
+        "gnss": to_dict(cfg.gnss),
+        "faults": {**to_dict(faults), "dropped_radar_scans": dropped, "corrupted_files": corrupted},
+        "world": to_dict(cfg.world),
+        "weather_params": to_dict(weather),
+    }
+
+
+def simulate_sequence(out_dir: str | Path, trajectory_spec: str, weather: str, seed: int,
+                      cfg: SimConfig | None = None, faults: FaultConfig | None = None,
+                      strength: float | None = None, name: str | None = None,
+                      demo_root: str | Path | None = None, overwrite: bool = False,
+                      workers: int | None = None) -> Path:
+    """Simulate one sequence into ``out_dir/<name>`` and return that folder.
+
+    Args:
+        out_dir: parent folder (created if needed).
+        trajectory_spec: ``boreas-demo:SEQ:START_M:LENGTH_M`` or ``procedural[:LENGTH_M]``.
+        weather: one of :data:`hybrid.constants.WEATHERS`.
+        seed: seed of every random stream (same seed -> byte-identical files).
+        cfg: simulator settings (default ``SimConfig()``).
+        faults: injected faults (default ``cfg.faults``).
+        strength: weather strength in [0, 2] (default ``cfg.strength``).
+        name: folder name (default :func:`sequence_name`).
+        demo_root: ``shared/boreas-demo`` to read real trajectories from (default: shipped copy).
+        overwrite: replace an existing folder of the same name.
+        workers: processes rendering radar/camera frames (default ``cfg.workers``).
+
+    Raises:
+        SimulationError: bad spec/weather/strength, target exists, piece too short.
+    """
+    from hybrid.sim.weather import weather_params
+    from hybrid.sim.world import World
+
+    cfg = SimConfig() if cfg is None else cfg
+    faults = cfg.faults if faults is None else faults
+    strength = cfg.strength if strength is None else float(strength)
+    workers = cfg.workers if workers is None else int(workers)
+    spec = parse_trajectory_spec(trajectory_spec)
+    wx = weather_params(weather, strength)
+    name = sequence_name(spec, weather, seed) if name is None else name
+    out_dir = Path(out_dir)
+    final = out_dir / name
+    if final.exists() and not overwrite:
+        raise SimulationError(f"{final}: already exists (pass overwrite=True to replace it)")
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    motion = make_motion(spec, seed, demo_root)
+    calib, K = sim_calibration(cfg.camera.width, cfg.camera.height)
+    t0, t1 = motion.t0_us, motion.t1_us
+    radar_period_us = 1e6 / cfg.radar.hz
+    cam_period_us = 1e6 / cfg.camera.hz
+    n_radar = int(np.floor((t1 - t0) / radar_period_us))
+    if n_radar < 6:
+        raise SimulationError(f"trajectory {spec}: only {n_radar} radar revolutions fit in "
+                              f"{(t1 - t0) * 1e-6:.2f} s; need >= 6 (use a longer piece)")
+    world = World.generate(motion.pose(motion.stamps(ROUTE_HZ)), seed, cfg.world)
+
+    tmp = Path(tempfile.mkdtemp(prefix=f".{name}.", suffix=".tmp", dir=out_dir))
+    try:
+        for sub in ("applanix", "calib", "radar", "camera"):
+            (tmp / sub).mkdir()
+        write_calibration(tmp / "calib", calib)
+
+        # Radar: revolution k starts at t0 + k * period; dropped scans are never rendered.
+        dropped = sorted(dropped_radar_scans(n_radar, faults, sensor_rng(seed, "fault-radar-drop")))
+        t_first = t0 + np.round(np.arange(n_radar) * radar_period_us).astype(np.int64)
+        radar_offsets = jitter_stamps(np.zeros(n_radar, np.int64), radar_period_us, faults,
+                                      sensor_rng(seed, "fault-radar-jitter"))
+        radar_items = [(k, int(t_first[k]), int(radar_offsets[k])) for k in range(n_radar)
+                       if k not in dropped]
+
+        # Camera: exposure centres on a 10 Hz grid; blackouts black or absent.
+        half_exp_us = int(round(cfg.camera.exposure_s * 5e5))
+        t_cam = motion.stamps(cfg.camera.hz, t0 + CAMERA_PHASE_US, t1 - half_exp_us)
+        t_cam_name = jitter_stamps(t_cam, cam_period_us, faults, sensor_rng(seed, "fault-camera-jitter"))
+        black = camera_blackout((t_cam - t0) * 1e-6, faults)
+        camera_items = [(j, int(t_cam[j]), int(t_cam_name[j]), bool(black[j])) for j in range(len(t_cam))
+                        if not (black[j] and faults.camera_blackout_mode is BlackoutMode.MISSING)]
+
+        job = _Job(tmp, int(seed), motion, world, wx, cfg, calib, K, faults)
+        radar_stamps = np.asarray(_render_frames(job, radar_items, camera_items, workers), np.int64)
+        cam_written = np.array([it[2] for it in camera_items], np.int64)
+
+        corrupted: list[str] = []
+        for sensor, stamps in (("radar", radar_stamps), ("camera", cam_written)):
+            if sensor in faults.corrupt and len(stamps):
+                path = tmp / sensor / f"{int(stamps[corrupt_index(len(stamps))])}.png"
+                truncate_file(path)
+                corrupted.append(f"{sensor}/{path.name}")
+
+        # Ground truth at the written stamps (the radar's is its azimuth-199 stamp).
+        app = tmp / "applanix"
+        write_pose_csv(app / "radar_poses.csv",
+                       sensor_pose_table(motion, radar_stamps, calib.T_applanix_radar),
+                       stamp_digits=_RADAR_STAMP_DIGITS)
+        write_pose_csv(app / "camera_poses.csv",
+                       sensor_pose_table(motion, cam_written, calib.T_applanix_camera))
+        t_lidar = motion.stamps(cfg.lidar_hz, t0 + LIDAR_PHASE_US, t1)
+        write_pose_csv(app / "lidar_poses.csv",
+                       sensor_pose_table(motion, t_lidar, calib.T_applanix_lidar))
+        t_gt = motion.stamps(GT_HZ)
+        write_pose_csv(app / "gps_post_process.csv", sensor_pose_table(motion, t_gt, np.eye(4)))
+
+        # IMU (both files share one noise realisation) with gaps; GNSS with outages.
+        t_imu = motion.stamps(IMU_HZ)
+        imu = simulate_imu(motion, calib, cfg.imu, t_imu, sensor_rng(seed, "imu"), IMU_HZ)
+        keep = imu_keep((t_imu - t0) * 1e-6, faults)
+        write_imu_csv(app / "imu_raw.csv", _imu_subset(imu.raw, keep))
+        write_imu_csv(app / "imu.csv", _imu_subset(imu.applanix, keep))
+        if cfg.gnss.enabled:
+            write_gnss_csv(app / "gnss.csv", simulate_gnss(motion, cfg.gnss, sensor_rng(seed, "gnss")))
+
+        meta = _metadata(name, spec, weather, strength, seed, cfg, motion, faults, wx,
+                         len(radar_stamps), len(cam_written), dropped, corrupted,
+                         motion.length_m())
+        text = yaml.safe_dump(meta, sort_keys=False, default_flow_style=None, width=100)
+        (tmp / METADATA_FILE).write_text(text, encoding="utf-8")
+
+        os.chmod(tmp, 0o755)  # mkdtemp creates 0700
+        if final.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{name}.", suffix=".old", dir=out_dir))
+            os.replace(final, old / name)
+            os.replace(tmp, final)
+            shutil.rmtree(old)
+        else:
+            os.replace(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    log.info("simulated %s: %d radar scans, %d camera images, %.0f m", final,
+             len(radar_stamps), len(cam_written), meta["length_m"])
+    return final
+
+
+__all__ = ["TrajectorySpec", "parse_trajectory_spec", "make_motion", "sequence_name",
+           "sensor_pose_table", "simulate_sequence", "METADATA_FILE"]

@@ -1,0 +1,119 @@
+"""Checkpoints: plain state_dicts + config + loss weights + normalisation + code version.
+
+Loading uses ``torch.load(weights_only=True)``: no arbitrary object is ever unpickled (house
+rule 13). Everything stored is a tensor, a number, a string, or a dict/list of those.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from hybrid import __version__
+from hybrid.config import Config, config_from_dict, config_to_dict
+from hybrid.errors import CheckpointError, ConfigError
+
+FORMAT = "raci-hybrid-checkpoint/1"
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """A loaded checkpoint. ``model_state`` is a plain state_dict."""
+
+    config: Config
+    model_state: dict[str, torch.Tensor]
+    epoch: int
+    loss_weights: torch.Tensor  # (6,) [x, y, z, roll, pitch, yaw]
+    code_version: str
+    optimizer_state: dict[str, Any] | None = None
+    rng_state: dict[str, Any] | None = None
+    metrics: dict[str, Any] | None = None
+
+
+def save_checkpoint(path: str | Path, *, config: Config, model_state: dict[str, torch.Tensor],
+                    epoch: int, loss_weights: torch.Tensor,
+                    optimizer_state: dict[str, Any] | None = None,
+                    rng_state: dict[str, Any] | None = None,
+                    metrics: dict[str, Any] | None = None) -> Path:
+    """Write a checkpoint atomically (temp file in the same folder, then ``os.replace``)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "format": FORMAT,
+        "code_version": __version__,
+        "config": config_to_dict(config),
+        "model": {k: v.detach().cpu() for k, v in model_state.items()},
+        "epoch": int(epoch),
+        "loss_weights": loss_weights.detach().cpu().double(),
+        "optimizer": optimizer_state,
+        "rng": rng_state,
+        "metrics": metrics or {},
+    }
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        torch.save(payload, tmp)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> Checkpoint:
+    """Load a checkpoint without unpickling arbitrary objects.
+
+    Raises:
+        CheckpointError: missing/unreadable file, not a raci-hybrid checkpoint, bad config.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint not found: {path}")
+    try:
+        payload = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as err:  # torch raises many types for corrupt or foreign files
+        raise CheckpointError(f"{path}: not a readable raci-hybrid checkpoint ({err})") from err
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
+        raise CheckpointError(f"{path}: expected format {FORMAT!r}, found {found!r}")
+    try:
+        config = config_from_dict(payload["config"])
+    except ConfigError as err:
+        raise CheckpointError(f"{path}: stored config does not load with this code: {err}") from err
+    return Checkpoint(
+        config=config,
+        model_state=payload["model"],
+        epoch=int(payload["epoch"]),
+        loss_weights=payload["loss_weights"],
+        code_version=str(payload["code_version"]),
+        optimizer_state=payload.get("optimizer"),
+        rng_state=payload.get("rng"),
+        metrics=payload.get("metrics") or {},
+    )
+
+
+def load_model_state(model: torch.nn.Module, ckpt: Checkpoint, path: str | Path = "") -> None:
+    """Load ``ckpt.model_state`` into ``model`` strictly; mismatches become CheckpointError."""
+    own = model.state_dict()
+    missing = sorted(set(own) - set(ckpt.model_state))
+    unexpected = sorted(set(ckpt.model_state) - set(own))
+    wrong = sorted(k for k in set(own) & set(ckpt.model_state)
+                   if tuple(own[k].shape) != tuple(ckpt.model_state[k].shape))
+    if missing or unexpected or wrong:
+        parts = []
+        if missing:
+            parts.append(f"missing {len(missing)} (e.g. {missing[0]})")
+        if unexpected:
+            parts.append(f"unexpected {len(unexpected)} (e.g. {unexpected[0]})")
+        if wrong:
+            k = wrong[0]
+            parts.append(f"shape mismatch {len(wrong)} (e.g. {k}: checkpoint "
+                         f"{tuple(ckpt.model_state[k].shape)} vs model {tuple(own[k].shape)})")
+        raise CheckpointError(f"checkpoint {path} does not match the model config: "
+                              + "; ".join(parts))
+    model.load_state_dict(ckpt.model_state, strict=True)

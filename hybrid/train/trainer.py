@@ -1,0 +1,269 @@
+"""``hybrid train``: RaCI-Net training with weighted MSE, then Gaussian NLL; KITTI validation.
+
+Data layout: ``DATA/train/<sequence>/`` (required) and ``DATA/val/<sequence>/`` (optional), each
+a Boreas-layout sequence (as written by ``hybrid simulate --recipe``).
+
+Determinism: the model is initialised from ``train.seed``; the order of training windows in
+epoch ``e`` is a permutation drawn from a generator seeded with ``(seed, e)``, so a run resumed
+at an epoch boundary visits the same windows in the same order as an uninterrupted one.
+
+Distributed: under ``torchrun --nproc_per_node N hybrid train ...`` each rank takes every N-th
+window of the epoch's permutation (gloo on CPU, NCCL on CUDA); rank 0 validates and writes.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.nn.parallel import DistributedDataParallel
+from torch.utils.data import DataLoader, Subset
+
+from hybrid.config import Config, config_to_dict
+from hybrid.data.dataset import FrameWindowDataset, collate
+from hybrid.data.sequence import BoreasSequence, find_sequences
+from hybrid.errors import CheckpointError, DataError
+from hybrid.metrics import kitti_metrics
+from hybrid.pipeline.inference import compose_open_loop, ground_truth_trajectory, predict_sequence
+from hybrid.train.checkpoint import load_checkpoint, load_model_state, save_checkpoint
+from hybrid.train.distributed import DistContext, pick_device
+from network.losses import format_loss_weights, loss_weights, raci_loss
+from network.raci_net import RaciNet
+
+log = logging.getLogger(__name__)
+
+LAST = "last.pt"
+BEST = "best.pt"
+HISTORY = "history.json"
+
+
+@dataclass
+class TrainResult:
+    """Where the run wrote its checkpoints, and the per-epoch history."""
+
+    out_dir: Path
+    last: Path
+    best: Path | None
+    history: list[dict[str, Any]] = field(default_factory=list)
+    loss_weights: np.ndarray | None = None
+
+
+def _write_json_atomic(path: Path, obj: Any) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    with os.fdopen(fd, "w") as fh:
+        json.dump(obj, fh, indent=2)
+    os.replace(tmp, path)
+
+
+def _split_dirs(data_dir: Path) -> tuple[list[Path], list[Path]]:
+    data_dir = Path(data_dir)
+    train_dir, val_dir = data_dir / "train", data_dir / "val"
+    if not train_dir.is_dir():
+        raise DataError(f"{data_dir}: expected a train/ folder of sequences (and optionally val/), "
+                        "as written by 'hybrid simulate --recipe'")
+    train = find_sequences(train_dir)
+    if not train:
+        raise DataError(f"{train_dir}: no sequences found")
+    val = find_sequences(val_dir) if val_dir.is_dir() else []
+    return train, val
+
+
+def training_statistics(ds: FrameWindowDataset) -> tuple[np.ndarray, np.ndarray]:
+    """All training targets ``(N, 6)`` and resampled IMU samples ``(N * S, 6)`` of ``ds``."""
+    frames = [f for seq_frames in ds.frames for f in seq_frames]
+    if not frames:
+        raise DataError("training data has no estimation frames")
+    targets = np.stack([f.target for f in frames])
+    imu = np.concatenate([f.imu_resampled for f in frames])
+    return targets, imu
+
+
+def _radar_aux_target(cfg: Config, target: torch.Tensor) -> torch.Tensor | None:
+    """``[t_x, t_y, yaw]`` of the radar-frame target (the SVD pose lives in the radar plane)."""
+    if cfg.data.pose_frame.value != "radar":
+        return None
+    return target[..., [0, 1, 5]]
+
+
+def validate(model: RaciNet, cfg: Config, sequences: list[Path], device: torch.device
+             ) -> dict[str, Any]:
+    """KITTI metric (3-D) of the open-loop trajectory on each validation sequence, and the mean
+    per-frame translation / rotation RMSE (defined even for sequences shorter than 100 m)."""
+    per_seq = []
+    for path in sequences:
+        pred = predict_sequence(model, path, cfg.data, device, chunk=cfg.train.val_chunk)
+        traj = compose_open_loop(pred.frames, pred.pose)
+        gt = ground_truth_trajectory(BoreasSequence(path, cfg.data), traj.t_us,
+                                     cfg.data.pose_frame.value)
+        targets = np.stack([f.target for f in pred.frames])
+        t_rmse = float(np.sqrt(np.mean(np.sum((pred.pose[:, :3] - targets[:, :3]) ** 2, axis=1))))
+        r_rmse = float(np.degrees(np.sqrt(np.mean(np.sum((pred.pose[:, 3:] - targets[:, 3:]) ** 2,
+                                                         axis=1)))))
+        entry = {"sequence": path.name, "frame_t_rmse_m": t_rmse, "frame_r_rmse_deg": r_rmse}
+        if gt.path_length_m() > 100.0:  # the KITTI metric needs segments of >= 100 m
+            res = kitti_metrics(gt, traj, dim=3)
+            entry.update(t_err_pct=res.t_err_pct, r_err_deg_per_100m=res.r_err_deg_per_100m)
+        per_seq.append(entry)
+    out: dict[str, Any] = {"sequences": per_seq}
+    for key in ("frame_t_rmse_m", "frame_r_rmse_deg", "t_err_pct", "r_err_deg_per_100m"):
+        vals = [e[key] for e in per_seq if key in e]
+        if vals:
+            out[key] = float(np.mean(vals))
+    return out
+
+
+def _score(val: dict[str, Any], train_loss: float) -> float:
+    """Model selection: validation KITTI t_err if defined, else frame RMSE, else train loss."""
+    for key in ("t_err_pct", "frame_t_rmse_m"):
+        if key in val and math.isfinite(val[key]):
+            return float(val[key])
+    return train_loss
+
+
+def train(cfg: Config, data_dir: str | Path, out_dir: str | Path, resume: bool = False
+          ) -> TrainResult:
+    """Train RaCI-Net; writes ``OUT/last.pt``, ``OUT/best.pt``, ``OUT/history.json``."""
+    tc = cfg.train
+    ctx = DistContext.from_env()
+    device = pick_device(tc.device, ctx)
+    ctx.init(device)
+    if tc.threads > 0:
+        torch.set_num_threads(tc.threads)
+    out_dir = Path(out_dir)
+    if ctx.is_main:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        return _train(cfg, Path(data_dir), out_dir, resume, ctx, device)
+    finally:
+        ctx.shutdown()
+
+
+def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistContext,
+           device: torch.device) -> TrainResult:
+    tc = cfg.train
+    train_paths, val_paths = _split_dirs(data_dir)
+    ds = FrameWindowDataset(train_paths, cfg.data)
+    if len(ds) == 0:
+        raise DataError(f"{data_dir / 'train'}: no training windows of {cfg.data.window} frames")
+    targets, imu_samples = training_statistics(ds)
+    weights = loss_weights(torch.from_numpy(targets), tc.loss_lambda).float()
+    if ctx.is_main:
+        log.info("loss weights (w_i = 1/(|mean_i| + %.2f std_i)):\n%s", tc.loss_lambda,
+                 format_loss_weights(weights))
+
+    torch.manual_seed(tc.seed)
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    model = RaciNet(cfg.model)
+    if cfg.model.use_imu:
+        model.imu_encoder.fit_normalisation(torch.from_numpy(imu_samples).float())
+    model.to(device)
+    optimizer = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+    start_epoch, history, best_score = 0, [], math.inf
+    last_path, best_path = out_dir / LAST, out_dir / BEST
+
+    if resume:
+        if not last_path.is_file():
+            raise CheckpointError(f"--resume: {last_path} does not exist")
+        ckpt = load_checkpoint(last_path, map_location="cpu")
+        if config_to_dict(ckpt.config)["model"] != config_to_dict(cfg)["model"]:
+            raise CheckpointError(f"--resume: {last_path} was trained with another model config")
+        load_model_state(model, ckpt, last_path)
+        model.to(device)
+        if ckpt.optimizer_state is not None:
+            optimizer.load_state_dict(ckpt.optimizer_state)
+        start_epoch = ckpt.epoch
+        history = list((ckpt.metrics or {}).get("history", []))
+        best_score = float((ckpt.metrics or {}).get("best_score", math.inf))
+        if ckpt.rng_state and "torch" in ckpt.rng_state:
+            torch.set_rng_state(ckpt.rng_state["torch"])
+        if ctx.is_main:
+            log.info("resumed from %s after epoch %d", last_path, start_epoch)
+
+    net = DistributedDataParallel(model) if ctx.enabled else model
+    aux_weight = tc.aux_radar_weight if (cfg.model.use_radar and
+                                         cfg.data.pose_frame.value == "radar") else 0.0
+    w_dev = weights.to(device)
+
+    for epoch in range(start_epoch, tc.epochs):
+        use_nll = epoch >= tc.nll_warmup_epochs
+        gen = torch.Generator().manual_seed(tc.seed * 100_003 + epoch)
+        order = torch.randperm(len(ds), generator=gen)
+        if tc.max_windows_per_epoch:
+            order = order[: tc.max_windows_per_epoch]
+        n_per_rank = len(order) // ctx.world_size  # equal shards keep DDP ranks in lock-step
+        shard = order[ctx.rank: n_per_rank * ctx.world_size: ctx.world_size].tolist()
+        loader = DataLoader(Subset(ds, shard), batch_size=tc.batch_size, shuffle=False,
+                            num_workers=tc.num_workers, collate_fn=collate)
+        net.train()
+        t_start, sums, n_batches = time.perf_counter(), {}, 0
+        bar = None
+        if ctx.is_main:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(loader), desc=f"epoch {epoch + 1}/{tc.epochs}", unit="batch",
+                       leave=False, disable=None)
+        for step, batch in enumerate(loader):
+            b = {k: (v.to(device) if isinstance(v, torch.Tensor) else v) for k, v in batch.items()}
+            out = net(b["radar"], b["camera"], b["imu"], camera_valid=b["camera_valid"],
+                      radar_valid=b["radar_valid"])
+            terms = raci_loss(out.pose, b["target"], w_dev, use_nll, log_var=out.log_var,
+                              cov=out.cov, covariance=cfg.model.covariance,
+                              radar_pose_aux=out.radar_pose_aux,
+                              radar_target=_radar_aux_target(cfg, b["target"]),
+                              radar_aux_weight=aux_weight)
+            optimizer.zero_grad(set_to_none=True)
+            terms["total"].backward()
+            if tc.grad_clip_norm > 0:
+                torch.nn.utils.clip_grad_norm_(net.parameters(), tc.grad_clip_norm)
+            optimizer.step()
+            for k, v in terms.items():
+                sums[k] = sums.get(k, 0.0) + float(v.detach())
+            n_batches += 1
+            if bar is not None:
+                bar.update(1)
+                if step % tc.log_every == 0:
+                    bar.set_postfix(loss=f"{float(terms['total'].detach()):.4g}")
+        if bar is not None:
+            bar.close()
+        elapsed = time.perf_counter() - t_start
+        means = {k: ctx.all_reduce_mean(v / max(n_batches, 1)) for k, v in sums.items()}
+        record: dict[str, Any] = {
+            "epoch": epoch + 1, "loss": means, "nll": use_nll, "seconds": elapsed,
+            "samples_per_s": len(shard) * ctx.world_size / max(elapsed, 1e-9),
+        }
+        if ctx.is_main:
+            if val_paths:
+                record["val"] = validate(model, cfg, val_paths, device)
+            score = _score(record.get("val", {}), means.get("total", math.inf))
+            record["score"] = score
+            history.append(record)
+            rng = {"torch": torch.get_rng_state()}
+            is_best = score < best_score
+            best_score = min(best_score, score)
+            metrics = {"history": history, "best_score": best_score}
+            save_checkpoint(last_path, config=cfg, model_state=model.state_dict(),
+                            epoch=epoch + 1, loss_weights=weights,
+                            optimizer_state=optimizer.state_dict(), rng_state=rng,
+                            metrics=metrics)
+            if is_best:
+                save_checkpoint(best_path, config=cfg, model_state=model.state_dict(),
+                                epoch=epoch + 1, loss_weights=weights, metrics=metrics)
+            _write_json_atomic(out_dir / HISTORY, history)
+            val = record.get("val", {})
+            log.info("epoch %d/%d loss %.4g (%s) %.1f samples/s%s", epoch + 1, tc.epochs,
+                        means.get("total", float("nan")), "nll" if use_nll else "mse",
+                        record["samples_per_s"],
+                        "".join(f" val {k} {val[k]:.4g}" for k in
+                                ("t_err_pct", "r_err_deg_per_100m", "frame_t_rmse_m") if k in val))
+        ctx.barrier()
+    return TrainResult(out_dir=out_dir, last=last_path,
+                       best=best_path if best_path.exists() else None, history=history,
+                       loss_weights=weights.numpy())

@@ -1,0 +1,323 @@
+"""Trajectory record and its text formats: Boreas odometry, TUM and KITTI.
+
+A :class:`Trajectory` is a sequence of stamped poses ``T_world_sensor`` (maps sensor coordinates
+into the world frame), the project's convention everywhere. The file formats differ:
+
+* **Boreas odometry** (pyboreas benchmark, one ``<sequence>.txt`` per sequence): each line is an
+  int64 µs stamp then the 12 entries of the upper 3x4 of a pose, row-major, space-separated.
+  pyboreas stores the *inverse* pose ``T_sensor_world`` (its ground truth is
+  ``T_applanix_lidar @ inv(T_enu_lidar)``), which is why the translations of a real prediction
+  file are ~4.5e6 m: ``-R^T t`` of a UTM position. The conversion happens in exactly one place,
+  :func:`_boreas_file_to_world` / its inverse (the same function: inversion is an involution).
+* **TUM** (``t x y z qx qy qz qw``): stamp in seconds, ``T_world_sensor`` as position and a
+  Hamilton unit quaternion (scalar last). Seconds are converted to µs by rounding.
+* **KITTI** (12 values per line, no stamps): ``T_world_sensor`` upper 3x4, row-major. Stamps are
+  not stored; the reader takes them from the caller (default ``0, 1, 2, ...``).
+
+Readers accept a path or a text stream (``io.StringIO``); writers accept a path (written
+atomically) or a stream. Malformed lines raise :class:`~hybrid.errors.DataError` naming the
+source, the 1-based line, and expected versus found value counts; stamps must be strictly
+increasing (:class:`~hybrid.errors.SyncError`). Parsed rotations are re-orthonormalised (SVD) to
+undo text rounding, as pyboreas' ``enforce_orthog`` does.
+"""
+from __future__ import annotations
+
+import io
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Iterator, Union
+
+import numpy as np
+
+from hybrid.data.poses import write_text_atomic
+from hybrid.errors import DataError, SyncError
+from hybrid.geometry import inverse, make_pose, orthonormalize, relative
+
+Source = Union[str, Path, IO[str]]
+
+_US_PER_S = 1_000_000
+_N_POSE = 12  # upper 3x4 of a pose, row-major
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Stamped poses of one sensor in a world frame.
+
+    Attributes:
+        t_us: (N,) int64 stamps [µs], strictly increasing.
+        T_world_sensor: (N, 4, 4) float64 poses (sensor -> world).
+
+    Arrays are copied and read-only. Shape errors are ``ValueError``; non-increasing stamps a
+    :class:`SyncError`.
+    """
+
+    t_us: np.ndarray
+    T_world_sensor: np.ndarray
+
+    def __post_init__(self) -> None:
+        t_us = np.asarray(self.t_us)
+        if t_us.ndim != 1 or not np.issubdtype(t_us.dtype, np.integer):
+            raise ValueError(f"Trajectory.t_us: expected (N,) integer array, got {t_us.shape} {t_us.dtype}")
+        T = np.asarray(self.T_world_sensor, dtype=np.float64)
+        if T.shape != (t_us.shape[0], 4, 4):
+            raise ValueError(
+                f"Trajectory.T_world_sensor: expected shape ({t_us.shape[0]}, 4, 4), got {T.shape}")
+        bad = np.nonzero(np.diff(t_us) <= 0)[0]
+        if bad.size:
+            i = int(bad[0])
+            raise SyncError(
+                f"Trajectory: stamps must be strictly increasing; index {i + 1} has "
+                f"{int(t_us[i + 1])} us after {int(t_us[i])} us"
+            )
+        t_us = t_us.astype(np.int64, copy=True)
+        T = T.copy()
+        t_us.setflags(write=False)
+        T.setflags(write=False)
+        object.__setattr__(self, "t_us", t_us)
+        object.__setattr__(self, "T_world_sensor", T)
+
+    def __len__(self) -> int:
+        return int(self.t_us.shape[0])
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(N, 3) sensor origin in the world frame [m]."""
+        return self.T_world_sensor[:, :3, 3]
+
+    def path_length_m(self) -> float:
+        """Total length of the polyline through :attr:`positions` [m]."""
+        return float(np.sum(np.linalg.norm(np.diff(self.positions, axis=0), axis=1)))
+
+    def relative_poses(self) -> np.ndarray:
+        """(N-1, 4, 4) consecutive relative poses ``T_k_k1 = inv(T_w_k) @ T_w_k1``."""
+        return relative(self.T_world_sensor[:-1], self.T_world_sensor[1:])
+
+    def transformed(self, T_new_world: np.ndarray) -> Trajectory:
+        """The same trajectory expressed in another world frame: ``T_new_world @ T_world_sensor``."""
+        return Trajectory(self.t_us, np.asarray(T_new_world, dtype=np.float64) @ self.T_world_sensor)
+
+    def __getitem__(self, index: slice | np.ndarray) -> Trajectory:
+        """Sub-trajectory by slice or boolean/integer index array (stamps stay increasing)."""
+        return Trajectory(self.t_us[index], self.T_world_sensor[index])
+
+
+# --------------------------------------------------------------------------------------------
+# File-boundary helpers
+# --------------------------------------------------------------------------------------------
+
+def _source_name(src: Source) -> str:
+    return str(src) if isinstance(src, (str, Path)) else getattr(src, "name", "<stream>")
+
+
+def _read_lines(src: Source) -> list[str]:
+    if isinstance(src, (str, Path)):
+        try:
+            return Path(src).read_text(encoding="utf-8").splitlines()
+        except FileNotFoundError as err:
+            raise DataError(f"{src}: trajectory file not found") from err
+        except (OSError, UnicodeDecodeError) as err:
+            raise DataError(f"{src}: cannot read trajectory file: {err}") from err
+    return src.read().splitlines()
+
+
+def _write_text(dst: Source, text: str) -> None:
+    if isinstance(dst, (str, Path)):
+        write_text_atomic(dst, text)
+    else:
+        dst.write(text)
+
+
+def _rows(src: Source, n_values: int, fmt: str) -> Iterator[tuple[str, list[str]]]:
+    """Yield ``(where, fields)`` for each non-blank, non-comment line with exactly ``n_values`` fields."""
+    name = _source_name(src)
+    lines = _read_lines(src)
+    for lineno, line in enumerate(lines, start=1):
+        text = line.strip()
+        if not text or text.startswith("#"):
+            continue
+        fields = text.replace(",", " ").split()
+        where = f"{name}:{lineno}"
+        if len(fields) != n_values:
+            raise DataError(f"{where}: {fmt} line needs {n_values} values, found {len(fields)}")
+        yield where, fields
+
+
+def _floats(fields: list[str], where: str) -> list[float]:
+    out = []
+    for f in fields:
+        try:
+            v = float(f)
+        except ValueError as err:
+            raise DataError(f"{where}: non-numeric value {f!r}") from err
+        if not math.isfinite(v):
+            raise DataError(f"{where}: non-finite value {f!r}")
+        out.append(v)
+    return out
+
+
+def _stamp_us(field: str, where: str) -> int:
+    if not field.isdigit():
+        raise DataError(f"{where}: stamp must be a non-negative integer [us], found {field!r}")
+    return int(field)
+
+
+_ORTHO_TOL = 1e-12  # max |R^T R - I| left untouched; beyond it the parsed rotation is re-orthonormalised
+
+
+def _poses_from_12(values: list[list[float]]) -> np.ndarray:
+    """Rows of 12 values (upper 3x4, row-major) -> (N, 4, 4) poses with orthonormal rotations."""
+    M = np.asarray(values, dtype=np.float64).reshape(-1, 3, 4)
+    R = M[:, :, :3]
+    err = np.max(np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)), axis=(1, 2))
+    fix = err > _ORTHO_TOL
+    if np.any(fix):
+        R = R.copy()
+        R[fix] = orthonormalize(R[fix])
+    return make_pose(R, M[:, :, 3])
+
+
+def _check_nonempty(n: int, src: Source) -> None:
+    if n == 0:
+        raise DataError(f"{_source_name(src)}: trajectory file holds no poses")
+
+
+def _fmt(x: float) -> str:
+    return repr(float(x))  # shortest exact repr
+
+
+def _boreas_file_to_world(T: np.ndarray) -> np.ndarray:
+    """pyboreas odometry files hold ``T_sensor_world``; inside the project we use ``T_world_sensor``.
+
+    THE conversion point of the Boreas odometry format, used both ways (inverse is an involution).
+    """
+    return inverse(T)
+
+
+# --------------------------------------------------------------------------------------------
+# Boreas odometry format
+# --------------------------------------------------------------------------------------------
+
+def read_boreas_odometry(src: Source) -> Trajectory:
+    """Read a pyboreas odometry file (``t_us`` + 12 values of ``T_sensor_world``) -> T_world_sensor.
+
+    Raises:
+        DataError: missing file, wrong value count, non-numeric value (names the line), no poses.
+        SyncError: non-increasing stamps.
+    """
+    stamps, values = [], []
+    for where, fields in _rows(src, 1 + _N_POSE, "Boreas odometry"):
+        stamps.append(_stamp_us(fields[0], where))
+        values.append(_floats(fields[1:], where))
+        if len(stamps) > 1 and stamps[-1] <= stamps[-2]:
+            raise SyncError(f"{where}: stamp {stamps[-1]} us not after {stamps[-2]} us")
+    _check_nonempty(len(stamps), src)
+    return Trajectory(np.asarray(stamps, dtype=np.int64), _boreas_file_to_world(_poses_from_12(values)))
+
+
+def write_boreas_odometry(dst: Source, traj: Trajectory) -> None:
+    """Write ``traj`` in the pyboreas odometry format (stores ``T_sensor_world``; exact reprs)."""
+    T_file = _boreas_file_to_world(traj.T_world_sensor)
+    lines = [" ".join([str(int(t))] + [_fmt(x) for x in T[:3].ravel()]) for t, T in zip(traj.t_us, T_file)]
+    _write_text(dst, "".join(line + "\n" for line in lines))
+
+
+# --------------------------------------------------------------------------------------------
+# TUM format
+# --------------------------------------------------------------------------------------------
+
+def _quat_to_rot(q_xyzw: np.ndarray) -> np.ndarray:
+    x, y, z, w = q_xyzw / np.linalg.norm(q_xyzw)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def _rot_to_quat(R: np.ndarray) -> np.ndarray:
+    """Rotation (3, 3) -> unit quaternion ``[qx, qy, qz, qw]`` with ``qw >= 0`` (Shepperd)."""
+    tr = np.trace(R)
+    if tr > 0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = [(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s]
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q = [0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s, (R[2, 1] - R[1, 2]) / s]
+    elif R[1, 1] > R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        q = [(R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s, (R[0, 2] - R[2, 0]) / s]
+    else:
+        s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        q = [(R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s, (R[1, 0] - R[0, 1]) / s]
+    q = np.asarray(q)
+    q /= np.linalg.norm(q)
+    return -q if q[3] < 0 else q
+
+
+def read_tum(src: Source) -> Trajectory:
+    """Read a TUM trajectory (``t[s] x y z qx qy qz qw``, ``T_world_sensor``).
+
+    Raises:
+        DataError: wrong value count, non-numeric value, zero quaternion, no poses.
+        SyncError: non-increasing stamps (after rounding to µs).
+    """
+    stamps, poses = [], []
+    for where, fields in _rows(src, 8, "TUM"):
+        v = _floats(fields, where)
+        q = np.asarray(v[4:8])
+        if np.linalg.norm(q) < 1e-12:
+            raise DataError(f"{where}: zero quaternion; expected a unit quaternion qx qy qz qw")
+        stamps.append(int(round(v[0] * _US_PER_S)))  # seconds -> µs at the file boundary
+        poses.append(make_pose(_quat_to_rot(q), v[1:4]))
+        if len(stamps) > 1 and stamps[-1] <= stamps[-2]:
+            raise SyncError(f"{where}: stamp {stamps[-1]} us not after {stamps[-2]} us")
+    _check_nonempty(len(stamps), src)
+    return Trajectory(np.asarray(stamps, dtype=np.int64), np.stack(poses))
+
+
+def write_tum(dst: Source, traj: Trajectory) -> None:
+    """Write ``traj`` as TUM (stamps in seconds with 6 decimals, i.e. exact µs)."""
+    lines = []
+    for t, T in zip(traj.t_us, traj.T_world_sensor):
+        t = int(t)
+        stamp = f"{t // _US_PER_S}.{t % _US_PER_S:06d}"
+        values = list(T[:3, 3]) + list(_rot_to_quat(T[:3, :3]))
+        lines.append(" ".join([stamp] + [_fmt(x) for x in values]))
+    _write_text(dst, "".join(line + "\n" for line in lines))
+
+
+# --------------------------------------------------------------------------------------------
+# KITTI format
+# --------------------------------------------------------------------------------------------
+
+def read_kitti(src: Source, t_us: np.ndarray | None = None) -> Trajectory:
+    """Read a KITTI pose file (12 values of ``T_world_sensor`` per line, no stamps).
+
+    Args:
+        src: path or text stream.
+        t_us: (N,) stamps to attach [µs]; ``None`` gives ``0, 1, ..., N-1``.
+
+    Raises:
+        DataError: wrong value count, non-numeric value, no poses, or ``len(t_us) != N``.
+    """
+    values = [_floats(fields, where) for where, fields in _rows(src, _N_POSE, "KITTI")]
+    _check_nonempty(len(values), src)
+    poses = _poses_from_12(values)
+    stamps = np.arange(len(poses), dtype=np.int64) if t_us is None else np.asarray(t_us, dtype=np.int64)
+    if stamps.shape != (len(poses),):
+        raise DataError(f"{_source_name(src)}: {len(poses)} KITTI poses but {stamps.shape[0]} stamps given")
+    return Trajectory(stamps, poses)
+
+
+def write_kitti(dst: Source, traj: Trajectory) -> None:
+    """Write ``traj`` as KITTI (stamps dropped; exact reprs)."""
+    lines = [" ".join(_fmt(x) for x in T[:3].ravel()) for T in traj.T_world_sensor]
+    _write_text(dst, "".join(line + "\n" for line in lines))
+
+
+def as_text(writer, traj: Trajectory) -> str:  # type: ignore[no-untyped-def]
+    """Convenience: the text a writer (``write_tum`` ...) would produce for ``traj``."""
+    buf = io.StringIO()
+    writer(buf, traj)
+    return buf.getvalue()

@@ -1,0 +1,63 @@
+"""Pose head and covariance head.
+
+Component order of the pose and of the covariance (rows/columns): ``[x, y, z, roll, pitch, yaw]``
+= ``[t(3) in m, r(3) in rad]`` of the relative pose ``T_k_k1`` in the frame of the training
+targets (``DataConfig.pose_frame``: radar by default, or Applanix), with
+``R = Rz(yaw) Ry(pitch) Rx(roll)``. ``hybrid/bridge.py`` permutes to GTSAM's ``[rot, trans]``.
+"""
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from network.config import CovarianceMode
+
+POSE_DIM = 6
+N_OFF_DIAG = POSE_DIM * (POSE_DIM - 1) // 2  # 15 strictly-lower Cholesky entries
+
+
+class PoseHead(nn.Module):
+    """``(B, W, hidden) -> (B, W, 6)`` ``[t, r]``."""
+
+    def __init__(self, in_dim: int, hidden_dim: int) -> None:
+        super().__init__()
+        self.mlp = nn.Sequential(nn.Linear(in_dim, hidden_dim), nn.LeakyReLU(0.1), nn.Linear(hidden_dim, POSE_DIM))
+
+    def forward(self, h: torch.Tensor) -> torch.Tensor:
+        return self.mlp(h)
+
+
+class CovarianceHead(nn.Module):
+    """Covariance of the relative pose from the fusion attention masks.
+
+    ``log σ_i² = clamp(MLP(x)_i, log_var_min, log_var_max)``.
+    ``diag``: ``Σ = diag(σ²)``.
+    ``full``: ``Σ = D C D`` with ``D = diag(σ)`` and a correlation matrix ``C = L Lᵀ``, where ``L``
+    is lower-triangular with ones on the diagonal and ``tanh``-bounded strictly-lower entries (15
+    outputs), each row then normalised to unit length. So ``diag(Σ) = σ²`` exactly (``log_var`` keeps
+    its clamp), ``Σ`` is symmetric positive definite by construction, and the correlations cannot
+    make it numerically singular.
+    """
+
+    def __init__(self, in_dim: int, hidden_dim: int, mode: CovarianceMode, log_var_min: float, log_var_max: float) -> None:
+        super().__init__()
+        self.mode = CovarianceMode(mode)
+        self.log_var_min, self.log_var_max = log_var_min, log_var_max
+        out_dim = POSE_DIM + (N_OFF_DIAG if self.mode is CovarianceMode.FULL else 0)
+        self.mlp = nn.Sequential(nn.Linear(in_dim, hidden_dim), nn.LeakyReLU(0.1), nn.Linear(hidden_dim, out_dim))
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Args: x ``(B, W, in_dim)``. Returns log_var ``(B, W, 6)``, cov ``(B, W, 6, 6)``."""
+        raw = self.mlp(x)
+        log_var = raw[..., :POSE_DIM].clamp(self.log_var_min, self.log_var_max)
+        if self.mode is CovarianceMode.DIAG:
+            return log_var, torch.diag_embed(torch.exp(log_var))
+        rows, cols = torch.tril_indices(POSE_DIM, POSE_DIM, offset=-1, device=x.device)
+        lower = torch.zeros(*raw.shape[:-1], POSE_DIM, POSE_DIM, dtype=raw.dtype, device=raw.device)
+        lower[..., rows, cols] = torch.tanh(raw[..., POSE_DIM:])
+        unit = lower + torch.eye(POSE_DIM, dtype=raw.dtype, device=raw.device)
+        unit = unit / unit.norm(dim=-1, keepdim=True)  # unit rows -> diag(L Lᵀ) = 1
+        corr = unit @ unit.transpose(-1, -2)  # C
+        sigma = torch.exp(0.5 * log_var)
+        cov = sigma[..., :, None] * corr * sigma[..., None, :]  # Σ = D C D
+        return log_var, 0.5 * (cov + cov.transpose(-1, -2))

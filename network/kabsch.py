@@ -1,0 +1,94 @@
+"""Weighted 2-D rigid alignment (Kabsch / weighted SVD) and radar pixel <-> metre geometry.
+
+The radar cartesian image convention (docs/ARCHITECTURE.md): row ``i``, column ``j`` of a
+``(P, P)`` image at ``res`` m/px is the radar-frame point ``x = (P/2 - 0.5 - i) * res`` (forward),
+``y = (j - P/2 + 0.5) * res`` (right). The radar frame is x forward, y right, z down, so a planar
+rotation of ``(x, y)`` by ``yaw`` is a right-handed rotation about the radar's z (down) axis.
+
+Weighted Kabsch in 2-D: minimise ``sum_i w_i |R(yaw) a_i - b_i|^2`` over centred points. With
+``C = sum w (a . b)`` and ``S = sum w (a x b)`` the optimum is ``yaw = atan2(S, C)``; this is exactly
+the SVD solution ``R = V diag(1, det(V U^T)) U^T`` of ``H = sum w a b^T`` (a proper rotation),
+written in closed form so that its gradient is smooth (no SVD gradient with near-equal singular
+values).
+"""
+from __future__ import annotations
+
+import torch
+
+from network.shapes import check_shape
+
+_EPS = 1e-9
+
+
+def pixel_to_metres(uv_px: torch.Tensor, radar_px: int, res_m: float) -> torch.Tensor:
+    """Image coordinates to radar-frame metres.
+
+    Args:
+        uv_px: ``(..., 2)`` ``[u = column j, v = row i]`` in pixels (pixel centres at integers).
+        radar_px: image side P.
+        res_m: resolution [m/px].
+    Returns:
+        ``(..., 2)`` ``[x_fwd, y_right]`` [m] in the radar frame.
+    """
+    centre_px = radar_px / 2.0 - 0.5
+    x_m = (centre_px - uv_px[..., 1]) * res_m
+    y_m = (uv_px[..., 0] - centre_px) * res_m
+    return torch.stack([x_m, y_m], dim=-1)
+
+
+def yaw_to_matrix(yaw_rad: torch.Tensor) -> torch.Tensor:
+    """``(...,)`` yaw [rad] -> ``(..., 2, 2)`` rotation ``[[c, -s], [s, c]]``."""
+    c, s = torch.cos(yaw_rad), torch.sin(yaw_rad)
+    return torch.stack([torch.stack([c, -s], -1), torch.stack([s, c], -1)], -2)
+
+
+def weighted_kabsch_2d(
+    src_m: torch.Tensor, tgt_m: torch.Tensor, weights: torch.Tensor
+) -> torch.Tensor:
+    """Rigid motion ``tgt ≈ R(yaw) src + t`` from weighted correspondences.
+
+    Args:
+        src_m: ``(B, N, 2)`` source points [m].
+        tgt_m: ``(B, N, 2)`` target points [m].
+        weights: ``(B, N)`` non-negative weights (need not sum to 1).
+    Returns:
+        ``(B, 3)`` ``[t_x, t_y, yaw]`` [m, m, rad] with ``yaw`` in (-pi, pi].
+    """
+    check_shape("src_m", src_m, (None, None, 2), "(B, N, 2)")
+    batch, n_points = src_m.shape[:2]
+    check_shape("tgt_m", tgt_m, (batch, n_points, 2), "(B, N, 2)")
+    check_shape("weights", weights, (batch, n_points), "(B, N)")
+    w = weights / (weights.sum(dim=1, keepdim=True) + _EPS)  # (B, N), sums to 1
+    centroid_src = (w[..., None] * src_m).sum(dim=1)  # (B, 2)
+    centroid_tgt = (w[..., None] * tgt_m).sum(dim=1)
+    a = src_m - centroid_src[:, None]
+    b = tgt_m - centroid_tgt[:, None]
+    cos_term = (w * (a * b).sum(-1)).sum(-1)  # C = Σ w a·b
+    sin_term = (w * (a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0])).sum(-1)  # S = Σ w a×b
+    yaw = torch.atan2(sin_term, cos_term)  # argmax_yaw Σ w b·R(yaw)a
+    rot = yaw_to_matrix(yaw)  # (B, 2, 2)
+    t = centroid_tgt - (rot @ centroid_src[..., None])[..., 0]  # t = c_tgt - R c_src
+    return torch.cat([t, yaw[:, None]], dim=-1)
+
+
+def radar_svd_loss(pose_aux: torch.Tensor, target: torch.Tensor, rot_weight: float = 10.0) -> torch.Tensor:
+    """Under the Radar's pose loss ``L1(t - t_gt) + rot_weight * L1(R^T R_gt - I)`` in 2-D.
+
+    Args:
+        pose_aux: ``(..., 3)`` predicted ``[t_x, t_y, yaw]`` [m, m, rad] (radar frame).
+        target: ``(..., 3)`` ground truth, same layout.
+    Returns:
+        scalar: mean absolute translation error plus ``rot_weight`` times the mean absolute entry
+        of ``R^T R_gt - I``.
+    """
+    if pose_aux.shape != target.shape or pose_aux.shape[-1] != 3:
+        raise ValueError(
+            f"radar_svd_loss: expected pose_aux and target of shape (..., 3), got "
+            f"{tuple(pose_aux.shape)} and {tuple(target.shape)}"
+        )
+    t_err = (pose_aux[..., :2] - target[..., :2]).abs().mean()
+    rot = yaw_to_matrix(pose_aux[..., 2])
+    rot_gt = yaw_to_matrix(target[..., 2])
+    eye = torch.eye(2, dtype=rot.dtype, device=rot.device)
+    r_err = (rot.transpose(-1, -2) @ rot_gt - eye).abs().mean()
+    return t_err + rot_weight * r_err

@@ -1,0 +1,135 @@
+"""Losses: the paper's weighted MSE, Gaussian NLL for the covariance (TLIO-style), radar SVD loss.
+
+Pose layout everywhere: ``(..., 6)`` ``[x, y, z, roll, pitch, yaw]`` [m, rad].
+
+Schedule (TLIO): train with :func:`weighted_mse` for a warm-up, then switch to
+:func:`gaussian_nll_diag` / :func:`gaussian_nll_full` (the covariance head gets no gradient during
+the warm-up). :func:`raci_loss` combines them given ``use_nll``.
+"""
+from __future__ import annotations
+
+import torch
+
+from network.config import CovarianceMode
+from network.kabsch import radar_svd_loss
+from network.shapes import check_shape
+
+POSE_DIM = 6
+POSE_COMPONENTS = ("Δx", "Δy", "Δz", "Δroll", "Δpitch", "Δyaw")
+_LOG_2PI = 1.8378770664093453
+
+
+def loss_weights(targets: torch.Tensor, lam: float) -> torch.Tensor:
+    """Per-component weights ``w_i = 1 / (|mean_i| + λ·std_i)`` from training targets.
+
+    Args:
+        targets: ``(N, 6)`` relative poses of the training set.
+        lam: λ (>= 0).
+    Returns:
+        ``(6,)`` weights. ``std`` is the population standard deviation (divide by N).
+    """
+    check_shape("targets", targets, (None, POSE_DIM), "(N, 6)")
+    if targets.shape[0] < 1:
+        raise ValueError("targets: expected at least one training pose, got 0 rows")
+    if lam < 0:
+        raise ValueError(f"lam: expected >= 0, got {lam}")
+    t = targets.double()
+    denom = t.mean(0).abs() + lam * t.std(0, correction=0)
+    if not (denom > 0).all():
+        zero = [POSE_COMPONENTS[i] for i in range(POSE_DIM) if not denom[i] > 0]
+        raise ValueError(f"loss_weights: |mean| + λ·std is 0 for {zero}; the weights would be infinite")
+    return (1.0 / denom).to(targets.dtype)
+
+
+def format_loss_weights(weights: torch.Tensor) -> str:
+    """The weights as a two-row table like the paper's Table 1 (component names, values)."""
+    check_shape("weights", weights, (POSE_DIM,), "(6,)")
+    header = " | ".join(f"{name:>8}" for name in POSE_COMPONENTS)
+    values = " | ".join(f"{float(w):8.2f}" for w in weights)
+    rule = "-" * len(header)
+    return f"{header}\n{rule}\n{values}"
+
+
+def _check_pair(pred: torch.Tensor, target: torch.Tensor) -> None:
+    if pred.shape != target.shape or pred.shape[-1] != POSE_DIM:
+        raise ValueError(
+            f"pose loss: expected pred and target of the same shape (..., 6), got "
+            f"{tuple(pred.shape)} and {tuple(target.shape)}"
+        )
+
+
+def weighted_mse(pred: torch.Tensor, target: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """``mean over samples of Σ_i w_i (pred_i - target_i)²``. pred, target ``(..., 6)``; weights ``(6,)``."""
+    _check_pair(pred, target)
+    check_shape("weights", weights, (POSE_DIM,), "(6,)")
+    return ((pred - target) ** 2 * weights).sum(-1).mean()
+
+
+def gaussian_nll_diag(pred: torch.Tensor, target: torch.Tensor, log_var: torch.Tensor) -> torch.Tensor:
+    """``mean over samples of Σ_i [e_i² / (2σ_i²) + ½ log σ_i²]`` (+ constant ``3 log 2π``).
+
+    Args: pred, target, log_var ``(..., 6)``; log_var = ``log σ²``.
+    """
+    _check_pair(pred, target)
+    _check_pair(log_var, target)
+    err2 = (pred - target) ** 2
+    return (0.5 * err2 * torch.exp(-log_var) + 0.5 * log_var).sum(-1).mean() + 0.5 * POSE_DIM * _LOG_2PI
+
+
+def gaussian_nll_full(pred: torch.Tensor, target: torch.Tensor, cov: torch.Tensor) -> torch.Tensor:
+    """``mean over samples of ½ eᵀ Σ⁻¹ e + ½ log det Σ`` (+ ``3 log 2π``). cov ``(..., 6, 6)`` SPD."""
+    _check_pair(pred, target)
+    if cov.shape != pred.shape + (POSE_DIM,):
+        raise ValueError(f"cov: expected shape {tuple(pred.shape) + (POSE_DIM,)}, got {tuple(cov.shape)}")
+    chol = torch.linalg.cholesky(cov.double())  # float64: covariances span ~1e7 in scale
+    err = (pred - target).double().unsqueeze(-1)
+    whitened = torch.linalg.solve_triangular(chol, err, upper=False)[..., 0]  # L⁻¹ e
+    log_det = 2.0 * torch.log(torch.diagonal(chol, dim1=-2, dim2=-1)).sum(-1)
+    nll = (0.5 * (whitened ** 2).sum(-1) + 0.5 * log_det).mean() + 0.5 * POSE_DIM * _LOG_2PI
+    return nll.to(pred.dtype)
+
+
+def raci_loss(
+    pose: torch.Tensor,
+    target: torch.Tensor,
+    weights: torch.Tensor,
+    use_nll: bool,
+    log_var: torch.Tensor | None = None,
+    cov: torch.Tensor | None = None,
+    covariance: CovarianceMode = CovarianceMode.DIAG,
+    radar_pose_aux: torch.Tensor | None = None,
+    radar_target: torch.Tensor | None = None,
+    radar_aux_weight: float = 0.0,
+) -> dict[str, torch.Tensor]:
+    """The training objective.
+
+    ``total = (NLL if use_nll else weighted MSE) + radar_aux_weight * radar SVD loss``.
+
+    Args:
+        pose, target: ``(B, W, 6)``; weights ``(6,)`` from :func:`loss_weights`.
+        use_nll: False during the MSE warm-up.
+        log_var ``(B, W, 6)`` (diag) or cov ``(B, W, 6, 6)`` (full), needed when ``use_nll``.
+        radar_pose_aux, radar_target: ``(B, W, 3)`` ``[t_x, t_y, yaw]`` in the radar frame; used when
+            ``radar_aux_weight > 0``.
+    Returns:
+        dict with ``total``, ``mse`` and, when computed, ``nll`` and ``radar_svd``.
+    """
+    terms = {"mse": weighted_mse(pose, target, weights)}
+    total = terms["mse"]
+    if use_nll:
+        if CovarianceMode(covariance) is CovarianceMode.FULL:
+            if cov is None:
+                raise ValueError("raci_loss: use_nll with covariance='full' needs cov (B, W, 6, 6)")
+            terms["nll"] = gaussian_nll_full(pose, target, cov)
+        else:
+            if log_var is None:
+                raise ValueError("raci_loss: use_nll with covariance='diag' needs log_var (B, W, 6)")
+            terms["nll"] = gaussian_nll_diag(pose, target, log_var)
+        total = terms["nll"]
+    if radar_aux_weight > 0:
+        if radar_pose_aux is None or radar_target is None:
+            raise ValueError("raci_loss: radar_aux_weight > 0 needs radar_pose_aux and radar_target (B, W, 3)")
+        terms["radar_svd"] = radar_svd_loss(radar_pose_aux, radar_target)
+        total = total + radar_aux_weight * terms["radar_svd"]
+    terms["total"] = total
+    return terms

@@ -1,0 +1,228 @@
+"""RaCI-Net: radar + camera + IMU encoders, attention fusion, temporal LSTM, pose and covariance heads.
+
+This file only wires the boxes of the paper's figure (one file each):
+``radar_encoder`` (Under the Radar + post-processor), ``camera_encoder`` (RAFT-style),
+``imu_encoder`` (LSTM), ``fusion``, ``temporal``, ``heads``.
+
+Inputs (dataset shapes with a batch dim; frame k of the window uses scans/images k and k+1):
+    radar ``(B, W+1, 1, P, P)`` in [0, 1]; camera ``(B, W+1, 3, H, W)`` in [0, 1];
+    imu ``(B, W, S, 6)`` ``[acc_b m/s^2, omega_b rad/s]``; camera_valid, radar_valid ``(B, W+1)`` bool.
+A disabled modality (``use_radar`` ... false) may be passed as ``None``.
+
+Missing sensor: a frame whose two images (scans) are not both valid gets its camera (radar)
+feature replaced by a learned "missing" embedding (``missing_camera: zeros`` -> zeros for the
+camera); invalid images/scans are zeroed before encoding so that non-finite pixels cannot reach
+the output; the flags ``[camera_valid, radar_valid]`` of each frame are passed to the fusion.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from network.camera_encoder import CameraEncoder
+from network.config import FusionMode, MissingCamera, ModelConfig
+from network.fusion import ConcatFusion, SoftFusion, TwoStageAttentionFusion
+from network.heads import CovarianceHead, PoseHead
+from network.imu_encoder import IMU_CHANNELS, ImuEncoder
+from network.radar_encoder import RadarEncoder, RadarEncoding
+from network.shapes import check_floating, check_shape
+from network.temporal import TemporalLSTM, TemporalState
+
+_FUSIONS = {FusionMode.TWO_STAGE: TwoStageAttentionFusion, FusionMode.SOFT: SoftFusion, FusionMode.CONCAT: ConcatFusion}
+
+
+@dataclass
+class FrameFeatures:
+    """Per-frame encoder outputs of a window."""
+
+    features: dict[str, torch.Tensor]  # "imu" / "radar" / "camera" -> (B, W, D_m)
+    flags: torch.Tensor  # (B, W, 2) float [camera_valid, radar_valid] of each frame
+    radar: RadarEncoding | None
+    camera_flow: torch.Tensor | None  # (B, W, 2, H/8, W/8)
+
+
+@dataclass
+class RaciNetOutput:
+    """Network outputs; component order ``[x, y, z, roll, pitch, yaw]`` (m, rad), in the frame of
+    the training targets (``DataConfig.pose_frame``).
+
+    pose ``(B, W, 6)``: relative pose ``T_k_k1`` as ``[t, r]``.
+    log_var ``(B, W, 6)``: ``log diag(cov)``.
+    cov ``(B, W, 6, 6)``: always filled (diagonal from log_var, or full from the Cholesky head).
+    masks: fusion masks, ``(B, W, D_m)`` in [0, 1] (empty for concat fusion).
+    radar_pose_aux ``(B, W, 3)``: SVD pose ``[t_x, t_y, yaw]`` of ``T_k_k1`` in the radar frame
+        (x forward, y right, yaw about z down) [m, m, rad]; None when the radar is disabled.
+    state: temporal LSTM state after the last frame (pass it to the next call).
+    flags ``(B, W, 2)``: ``[camera_valid, radar_valid]`` per frame as seen by the fusion.
+    """
+
+    pose: torch.Tensor
+    log_var: torch.Tensor
+    cov: torch.Tensor
+    masks: dict[str, torch.Tensor]
+    radar_pose_aux: torch.Tensor | None
+    state: TemporalState
+    flags: torch.Tensor
+
+
+def _frame_valid(valid: torch.Tensor) -> torch.Tensor:
+    """``(B, W+1)`` per image -> ``(B, W)`` per frame (both images valid)."""
+    return valid[:, :-1] & valid[:, 1:]
+
+
+class RaciNet(nn.Module):
+    """RaCI-Net with a covariance head on the attention masks. See the module docstring."""
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        dims: dict[str, int] = {}
+        if cfg.use_imu:
+            self.imu_encoder = ImuEncoder(cfg)
+            dims["imu"] = cfg.imu_hidden_dim
+        if cfg.use_radar:
+            self.radar_encoder = RadarEncoder(cfg)
+            self.missing_radar = nn.Parameter(torch.zeros(cfg.radar_feature_dim))
+            dims["radar"] = cfg.radar_feature_dim
+        if cfg.use_camera:
+            self.camera_encoder = CameraEncoder(cfg)
+            self.missing_camera = nn.Parameter(
+                torch.zeros(cfg.camera_feature_dim), requires_grad=cfg.missing_camera is MissingCamera.LEARNED
+            )
+            dims["camera"] = cfg.camera_feature_dim
+        self.fusion = _FUSIONS[FusionMode(cfg.fusion)](dims, cfg.attention_hidden_dim)
+        self.temporal = TemporalLSTM(self.fusion.out_dim, cfg.temporal_hidden_dim, cfg.temporal_layers)
+        self.pose_head = PoseHead(cfg.temporal_hidden_dim, cfg.pose_head_hidden_dim)
+        cov_in_dim = self.fusion.mask_dim or self.fusion.out_dim  # concat fusion: no masks -> fused feature
+        self.covariance_head = CovarianceHead(
+            cov_in_dim, cfg.covariance_head_hidden_dim, cfg.covariance, cfg.log_var_min, cfg.log_var_max
+        )
+
+    # ------------------------------------------------------------------ inputs
+    def _window(self, radar, camera, imu) -> tuple[int, int, torch.Tensor]:
+        """Batch size, window length W and a reference tensor (device/dtype) from the inputs."""
+        cfg = self.cfg
+        needed = {"radar": (cfg.use_radar, radar, 1), "camera": (cfg.use_camera, camera, 1), "imu": (cfg.use_imu, imu, 0)}
+        sizes = {}
+        for name, (used, x, extra) in needed.items():
+            if not used:
+                continue
+            if x is None:
+                raise ValueError(f"{name}: required by the config (use_{name}=true) but got None")
+            if not isinstance(x, torch.Tensor) or x.dim() < 2:
+                raise TypeError(f"{name}: expected a batched tensor, got {type(x).__name__}")
+            check_floating(name, x)
+            sizes[name] = (x.shape[0], x.shape[1] - extra, x)
+        batches = {n: s[0] for n, s in sizes.items()}
+        windows = {n: s[1] for n, s in sizes.items()}
+        if len(set(batches.values())) > 1 or len(set(windows.values())) > 1:
+            raise ValueError(
+                f"inputs disagree on batch/window: batch {batches}, frames W {windows} "
+                "(radar/camera carry W+1 scans/images, imu W frames)"
+            )
+        batch, n_frames, ref = next(iter(sizes.values()))
+        if n_frames < 1:
+            raise ValueError(f"expected at least one frame (W >= 1), got W={n_frames}")
+        return batch, n_frames, ref
+
+    @staticmethod
+    def _valid(name: str, valid: torch.Tensor | None, batch: int, n_frames: int, ref: torch.Tensor) -> torch.Tensor:
+        if valid is None:
+            return torch.ones(batch, n_frames + 1, dtype=torch.bool, device=ref.device)
+        check_shape(name, valid, (batch, n_frames + 1), "(B, W+1)")
+        if valid.dtype != torch.bool:
+            raise TypeError(f"{name}: expected a bool tensor (B, W+1), got dtype {valid.dtype}")
+        return valid.to(ref.device)
+
+    # ------------------------------------------------------------------ encoders
+    def encode_frames(
+        self,
+        radar: torch.Tensor | None,
+        camera: torch.Tensor | None,
+        imu: torch.Tensor | None,
+        camera_valid: torch.Tensor | None = None,
+        radar_valid: torch.Tensor | None = None,
+    ) -> FrameFeatures:
+        """Run the enabled encoders; each scan and image of the window is encoded once."""
+        batch, n_frames, ref = self._window(radar, camera, imu)
+        camera_valid = self._valid("camera_valid", camera_valid, batch, n_frames, ref)
+        radar_valid = self._valid("radar_valid", radar_valid, batch, n_frames, ref)
+        camera_ok, radar_ok = _frame_valid(camera_valid), _frame_valid(radar_valid)
+        features: dict[str, torch.Tensor] = {}
+        radar_out, flow = None, None
+        if self.cfg.use_imu:
+            features["imu"] = self.imu_encoder(imu)
+        if self.cfg.use_radar:
+            radar = torch.where(radar_valid[:, :, None, None, None], radar, torch.zeros_like(radar))
+            radar_out = self.radar_encoder(radar)
+            features["radar"] = torch.where(radar_ok[..., None], radar_out.feature, self.missing_radar)
+        if self.cfg.use_camera:
+            camera = torch.where(camera_valid[:, :, None, None, None], camera, torch.zeros_like(camera))
+            camera_feature, flow = self.camera_encoder(camera)
+            features["camera"] = torch.where(camera_ok[..., None], camera_feature, self.missing_camera)
+        flags = torch.stack([camera_ok, radar_ok], dim=-1).to(ref.dtype)
+        return FrameFeatures(features=features, flags=flags, radar=radar_out, camera_flow=flow)
+
+    # ------------------------------------------------------------------ model
+    def forward(
+        self,
+        radar: torch.Tensor | None,
+        camera: torch.Tensor | None,
+        imu: torch.Tensor | None,
+        camera_valid: torch.Tensor | None = None,
+        radar_valid: torch.Tensor | None = None,
+        state: TemporalState | None = None,
+    ) -> RaciNetOutput:
+        """A window of W frames; ``state`` carries the temporal LSTM across consecutive windows."""
+        # encoders (each scan / image once)
+        frames = self.encode_frames(radar, camera, imu, camera_valid, radar_valid)
+        # fusion: z = [z¯_I; z¯_M; z¯_V]
+        fused, masks = self.fusion(frames.features, frames.flags)
+        # temporal model over consecutive frames
+        hidden, state = self.temporal(fused, state)
+        # heads: pose [t, r]; covariance from the attention masks
+        pose = self.pose_head(hidden)
+        cov_input = torch.cat(list(masks.values()), dim=-1) if masks else fused
+        log_var, cov = self.covariance_head(cov_input)
+        return RaciNetOutput(
+            pose=pose, log_var=log_var, cov=cov, masks=masks,
+            radar_pose_aux=frames.radar.pose_aux if frames.radar is not None else None,
+            state=state, flags=frames.flags,
+        )
+
+    def step(
+        self,
+        radar_pair: torch.Tensor | None,
+        camera_pair: torch.Tensor | None,
+        imu: torch.Tensor | None,
+        camera_valid: torch.Tensor | None = None,
+        radar_valid: torch.Tensor | None = None,
+        state: TemporalState | None = None,
+    ) -> RaciNetOutput:
+        """One streaming frame: radar_pair ``(B, 2, 1, P, P)``, camera_pair ``(B, 2, 3, H, W)``,
+        imu ``(B, S, 6)``, valid flags ``(B, 2)``. Returns a :class:`RaciNetOutput` with ``W = 1``
+        (index ``[:, 0]``) and the state to pass to the next call."""
+        cfg = self.cfg
+        if radar_pair is not None and cfg.use_radar:
+            check_shape("radar_pair", radar_pair, (None, 2, 1, cfg.radar_px, cfg.radar_px), "(B, 2, 1, P, P)")
+        if camera_pair is not None and cfg.use_camera:
+            check_shape("camera_pair", camera_pair, (None, 2, 3, cfg.camera_height, cfg.camera_width), "(B, 2, 3, H, W)")
+        if imu is not None and cfg.use_imu:
+            check_shape("imu", imu, (None, cfg.imu_samples, IMU_CHANNELS), "(B, S, 6)")
+            imu = imu[:, None]
+        return self.forward(radar_pair, camera_pair, imu, camera_valid, radar_valid, state)
+
+    def encoder_parameters(self) -> dict[str, int]:
+        """Number of parameters per block (for the benchmark and logs)."""
+        blocks = {
+            "radar_encoder": getattr(self, "radar_encoder", None),
+            "camera_encoder": getattr(self, "camera_encoder", None),
+            "imu_encoder": getattr(self, "imu_encoder", None),
+            "fusion": self.fusion, "temporal": self.temporal,
+            "pose_head": self.pose_head, "covariance_head": self.covariance_head,
+        }
+        counts = {n: sum(p.numel() for p in b.parameters()) for n, b in blocks.items() if b is not None}
+        counts["total"] = sum(p.numel() for p in self.parameters())
+        return counts

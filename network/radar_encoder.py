@@ -1,0 +1,190 @@
+"""Radar encoder: Under the Radar (UNet, keypoints, softmax matcher, weighted SVD) + post-processor.
+
+Per estimation frame k (scans k and k+1 of the window):
+
+1. UNet on every scan of the window (each scan once): encoder maps, a detector decoder (raw
+   logits, fed to the spatial softmax) and a score decoder (sigmoid).
+2. Descriptors: all encoder maps resized to the matching map (stride ``radar_match_stride``),
+   concatenated and L2-normalised (``sum(radar_unet_channels)`` channels).
+3. Keypoints of scan k by spatial softmax over ``radar_patch_px`` patches; softmax matcher
+   (temperature 0.01) against scan k+1's descriptor map -> pseudo-points.
+4. Match weight ``w_i = s_k(kp_i) * s_k1(pseudo_i) * (1 + cos(d_i, d'_i)) / 2`` (keypoint score,
+   pseudo-point score, descriptor similarity mapped to [0, 1]).
+5. Weighted Kabsch in metres: ``p_k ≈ R p_k1 + t``, i.e. ``T_k_k1`` in the radar frame, returned
+   as the auxiliary output ``[t_x, t_y, yaw]`` (x forward, y right, yaw about z down).
+6. Post-processor (paper): per keypoint the row ``[Δdesc_i, Δx_i, Δy_i, Δθ_i]`` with
+   ``Δ(x, y) = pseudo - keypoint`` [m] and ``Δθ = atan2(Δy, Δx)``; ``Δdesc`` is the change of a
+   learned 1x1 projection of the descriptors to ``radar_desc_proj_channels`` channels (the raw
+   248-channel difference would make the FC ``N * 251`` wide). The ``N`` rows are flattened and
+   one FC gives the radar feature.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from network.config import ModelConfig
+from network.kabsch import pixel_to_metres, weighted_kabsch_2d
+from network.keypoints import sample_at, softmax_match, spatial_softmax_keypoints
+from network.shapes import check_shape
+
+_R2_EPS = 1e-12  # [m^2] below this Δθ is defined as 0
+
+
+class _DoubleConv(nn.Sequential):
+    """Two 3x3 conv + LeakyReLU (no normalisation: radar power is kept absolute)."""
+
+    def __init__(self, c_in: int, c_out: int) -> None:
+        super().__init__(
+            nn.Conv2d(c_in, c_out, 3, padding=1), nn.LeakyReLU(0.1, inplace=True),
+            nn.Conv2d(c_out, c_out, 3, padding=1), nn.LeakyReLU(0.1, inplace=True),
+        )
+
+
+class _Decoder(nn.Module):
+    """UNet decoder from the encoder pyramid back to full resolution, then a 1x1 head to 1 map."""
+
+    def __init__(self, channels: tuple[int, ...]) -> None:
+        super().__init__()
+        self.blocks = nn.ModuleList(
+            _DoubleConv(channels[level + 1] + channels[level], channels[level])
+            for level in range(len(channels) - 1)
+        )
+        self.head = nn.Conv2d(channels[0], 1, 1)
+
+    def forward(self, pyramid: list[torch.Tensor]) -> torch.Tensor:
+        x = pyramid[-1]
+        for level in reversed(range(len(pyramid) - 1)):
+            skip = pyramid[level]
+            x = F.interpolate(x, size=skip.shape[-2:], mode="bilinear", align_corners=False)
+            x = self.blocks[level](torch.cat([x, skip], dim=1))
+        return self.head(x)
+
+
+class RadarUNet(nn.Module):
+    """UNet with one encoder and two decoders (detector logits, sigmoid scores)."""
+
+    def __init__(self, channels: tuple[int, ...]) -> None:
+        super().__init__()
+        c_in = (1,) + tuple(channels[:-1])
+        self.encoder = nn.ModuleList(_DoubleConv(a, b) for a, b in zip(c_in, channels))
+        self.detector_decoder = _Decoder(channels)
+        self.score_decoder = _Decoder(channels)
+
+    def forward(self, scans: torch.Tensor) -> tuple[list[torch.Tensor], torch.Tensor, torch.Tensor]:
+        """``(S, 1, P, P)`` -> (encoder maps at strides 1, 2, 4 ..., detector logits
+        ``(S, 1, P, P)``, scores ``(S, 1, P, P)`` in [0, 1])."""
+        pyramid = []
+        x = scans
+        for level, block in enumerate(self.encoder):
+            x = block(x if level == 0 else F.max_pool2d(x, 2))
+            pyramid.append(x)
+        return pyramid, self.detector_decoder(pyramid), torch.sigmoid(self.score_decoder(pyramid))
+
+
+def descriptor_map(pyramid: list[torch.Tensor], size_px: int) -> torch.Tensor:
+    """All encoder maps resized to ``(size_px, size_px)``, concatenated, L2-normalised.
+
+    Returns ``(S, sum(C_l), size_px, size_px)``.
+    """
+    resized = []
+    for fmap in pyramid:
+        if fmap.shape[-1] > size_px:
+            resized.append(F.adaptive_avg_pool2d(fmap, size_px))
+        elif fmap.shape[-1] < size_px:
+            resized.append(F.interpolate(fmap, size=(size_px, size_px), mode="bilinear", align_corners=False))
+        else:
+            resized.append(fmap)
+    return F.normalize(torch.cat(resized, dim=1), dim=1)
+
+
+def safe_atan2(y: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """``atan2(y, x)``, 0 where ``x^2 + y^2 < eps``, with finite gradients everywhere."""
+    tiny = x * x + y * y < _R2_EPS
+    x_safe = torch.where(tiny, torch.ones_like(x), x)
+    y_safe = torch.where(tiny, torch.zeros_like(y), y)
+    return torch.where(tiny, torch.zeros_like(x), torch.atan2(y_safe, x_safe))
+
+
+@dataclass
+class RadarEncoding:
+    """Radar encoder outputs for a window."""
+
+    feature: torch.Tensor  # (B, W, radar_feature_dim)
+    pose_aux: torch.Tensor  # (B, W, 3) [t_x, t_y, yaw] of T_k_k1 in the radar frame [m, m, rad]
+    keypoints_uv: torch.Tensor  # (B, W, N, 2) keypoints of scan k [px]
+    pseudo_uv: torch.Tensor  # (B, W, N, 2) their matches in scan k+1 [px]
+    match_weights: torch.Tensor  # (B, W, N)
+
+
+class RadarEncoder(nn.Module):
+    """Under the Radar + post-processor -> radar feature and auxiliary SVD pose."""
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        desc_channels = sum(cfg.radar_unet_channels)
+        row_dim = cfg.radar_desc_proj_channels + 3  # [Δdesc, Δx, Δy, Δθ]
+        self.unet = RadarUNet(tuple(cfg.radar_unet_channels))
+        self.desc_proj = nn.Conv2d(desc_channels, cfg.radar_desc_proj_channels, 1)
+        self.post_fc = nn.Linear(cfg.radar_keypoints * row_dim, cfg.radar_feature_dim)
+
+    def forward(self, radar: torch.Tensor) -> RadarEncoding:
+        """Args: radar ``(B, W+1, 1, P, P)`` cartesian scans in [0, 1]."""
+        cfg = self.cfg
+        side = cfg.radar_px
+        check_shape("radar", radar, (None, None, 1, side, side), "(B, W+1, 1, P, P)")
+        batch, n_scans = radar.shape[:2]
+        n_frames = n_scans - 1
+        if n_frames < 1:
+            raise ValueError(f"radar: expected at least 2 scans (W+1 >= 2), got {n_scans}")
+        map_px = side // cfg.radar_match_stride
+
+        # 1-2. UNet and descriptors, each scan once
+        pyramid, det_logits, scores = self.unet(radar.reshape(batch * n_scans, 1, side, side))
+        desc = descriptor_map(pyramid, map_px)  # (B(W+1), C, h, w)
+        desc_small = self.desc_proj(desc)  # (B(W+1), c_red, h, w)
+        kp_uv, kp_score = spatial_softmax_keypoints(det_logits, scores, cfg.radar_patch_px)
+
+        def src(x: torch.Tensor) -> torch.Tensor:  # scans 0..W-1 -> (B*W, ...)
+            return x.reshape(batch, n_scans, *x.shape[1:])[:, :-1].reshape(batch * n_frames, *x.shape[1:])
+
+        def tgt(x: torch.Tensor) -> torch.Tensor:  # scans 1..W -> (B*W, ...)
+            return x.reshape(batch, n_scans, *x.shape[1:])[:, 1:].reshape(batch * n_frames, *x.shape[1:])
+
+        # 3. keypoints of scan k matched into scan k+1
+        kp_uv, kp_score = src(kp_uv), src(kp_score)
+        desc_kp = F.normalize(sample_at(src(desc), kp_uv, side), dim=-1)
+        pseudo_uv = softmax_match(
+            desc_kp, tgt(desc), cfg.radar_match_stride, cfg.radar_match_temperature, cfg.radar_match_chunk
+        )
+        desc_pseudo = F.normalize(sample_at(tgt(desc), pseudo_uv, side), dim=-1)
+
+        # 4. match weights from scores and descriptor similarity
+        pseudo_score = sample_at(tgt(scores), pseudo_uv, side)[..., 0]
+        similarity = 0.5 * (1.0 + (desc_kp * desc_pseudo).sum(-1))
+        weights = kp_score * pseudo_score * similarity  # (B*W, N)
+
+        # 5. weighted SVD: p_k = R p_k1 + t  (T_k_k1, radar frame)
+        kp_m = pixel_to_metres(kp_uv, side, cfg.radar_res_m)
+        pseudo_m = pixel_to_metres(pseudo_uv, side, cfg.radar_res_m)
+        pose_aux = weighted_kabsch_2d(pseudo_m, kp_m, weights)
+
+        # 6. post-processor rows [Δdesc, Δx, Δy, Δθ] -> flatten -> FC
+        delta_desc = sample_at(tgt(desc_small), pseudo_uv, side) - sample_at(src(desc_small), kp_uv, side)
+        delta_m = pseudo_m - kp_m
+        delta_theta = safe_atan2(delta_m[..., 1], delta_m[..., 0])
+        rows = torch.cat([delta_desc, delta_m, delta_theta[..., None]], dim=-1)  # (B*W, N, c_red+3)
+        feature = self.post_fc(rows.flatten(1))
+
+        n_kp = cfg.radar_keypoints
+        return RadarEncoding(
+            feature=feature.reshape(batch, n_frames, -1),
+            pose_aux=pose_aux.reshape(batch, n_frames, 3),
+            keypoints_uv=kp_uv.reshape(batch, n_frames, n_kp, 2),
+            pseudo_uv=pseudo_uv.reshape(batch, n_frames, n_kp, 2),
+            match_weights=weights.reshape(batch, n_frames, n_kp),
+        )
