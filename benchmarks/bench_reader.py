@@ -100,7 +100,16 @@ def main() -> None:
               f"{t_dec * 1e3:.2f} ms")
         print(f"polar->cartesian 640 px @ 0.2384 m/px: {t_p2c * 1e3:.2f} ms; "
               f"256 px @ 0.5 m/px: {t_p2c_small * 1e3:.2f} ms")
-        print(f"radar decode + cartesian (640 px): {(t_dec + t_p2c) * 1e3:.2f} ms")
+        jittered = [RadarScan.from_azimuths(scan.azimuth_t_us,
+                                            (scan.encoder + rng.integers(0, 3, RADAR_AZIMUTHS))
+                                            .astype(np.uint16), scan.power, scan.range_res_m)
+                    for _ in range(21)]
+        it = iter(jittered)
+        t_p2c_new = _time(lambda: polar_to_cartesian(next(it), RADAR_CART_PX, RADAR_CART_RES_M), 20)
+        print(f"polar->cartesian 640 px, new encoder list every scan (map cache miss): "
+              f"{t_p2c_new * 1e3:.2f} ms")
+        print(f"radar decode + cartesian (640 px): {(t_dec + t_p2c) * 1e3:.2f} ms cached map, "
+              f"{(t_dec + t_p2c_new) * 1e3:.2f} ms new map")
 
         w, h = CAMERA_NATIVE_WH
         cam_path = tmp / "cam.png"

@@ -6,7 +6,9 @@ Prints, for ``--trajectory`` (default a 1 km procedural drive) with ``SimConfig`
 * the wall time of :func:`hybrid.sim.writer.simulate_sequence` and the frames written per second
   for each sensor (radar scans, camera images, IMU and ground-truth rows) over that wall time;
 * single-process frames/s of the radar and camera simulators alone (``--probe`` frames each),
-  so that the cost of each sensor is visible separately.
+  so that the cost of each sensor is visible separately;
+* the CPU time of all processes, i.e. the wall time on otherwise idle cores (the machine may be
+  shared).
 
 The target is <= 60 s for 1 km on 2 cores.
 
@@ -17,6 +19,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import resource
 import tempfile
 import time
 from pathlib import Path
@@ -60,6 +63,12 @@ def _probe(cfg: SimConfig, spec: str, seed: int, weather: str, n: int) -> dict[s
     return {"world_s": world_s, "radar_fps": radar_fps, "camera_fps": camera_fps}
 
 
+def _cpu_s() -> float:
+    """CPU seconds (user + system) of this process and its reaped children."""
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trajectory", default="procedural:1000")
@@ -83,9 +92,9 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         out = args.out if args.out is not None else Path(tmp)
-        t = time.perf_counter()
+        t, cpu = time.perf_counter(), _cpu_s()
         root = simulate_sequence(out, args.trajectory, args.weather, args.seed, cfg, overwrite=True)
-        wall = time.perf_counter() - t
+        wall, cpu = time.perf_counter() - t, _cpu_s() - cpu
         seq = BoreasSequence(root)
         meta = seq.metadata
         n_radar, n_cam = len(seq.radar_stamps_us), len(seq.camera_stamps_us)
@@ -95,6 +104,10 @@ def main() -> None:
               f"of driving, {size_mb:.0f} MB")
         print(f"  end to end                 {wall:7.2f} s  (target <= {TARGET_S:.0f} s: "
               f"{'met' if wall <= TARGET_S else 'NOT met'})")
+        # On a shared machine the wall time includes waiting for the CPU; the CPU time spread
+        # over the workers is what the run would take on otherwise idle cores.
+        print(f"  CPU time (all processes)   {cpu:7.2f} s  -> {cpu / args.workers:.2f} s on "
+              f"{args.workers} idle cores")
         for name, n in (("radar scans", n_radar), ("camera images", n_cam), ("IMU rows", n_imu),
                         ("ground-truth rows", n_gt)):
             print(f"  {name:<26} {n:7d}   {n / wall:9.1f} /s")

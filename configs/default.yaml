@@ -10,8 +10,8 @@ model:
   # CPU scale (see benchmarks/bench_network.py). Input sizes must equal the data section.
   radar_px: 256
   radar_res_m: 0.5
-  camera_height: 128
-  camera_width: 160
+  camera_height: 256
+  camera_width: 320
   imu_samples: 48
   use_radar: true
   use_camera: true
@@ -62,7 +62,7 @@ graph:  # factor graph (graphs/config.py GraphConfig; defaults shown)
   prior_gyro_bias_sigma_rps: 5.0e-3
   gnss_sigma_m: null                # null: each fix's own sigma
   gnss_lever_arm_m: [0.0, 0.0, 0.0] # antenna in the body frame
-  gnss_attach: nearest_state        # nearest_state | interpolated
+  gnss_attach: interpolated         # interpolated | nearest_state
   gnss_max_offset_s: 0.05
   robust_kernel: none               # none | huber | cauchy (on the learned factors)
   robust_k: 1.345

@@ -65,7 +65,7 @@ class GraphConfig:
     # --- GNSS ---
     gnss_sigma_m: Optional[float] = None  # [m] per axis; None: use each fix's own sigma_m
     gnss_lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # antenna in body frame [m]
-    gnss_attach: GnssAttach = GnssAttach.NEAREST_STATE
+    gnss_attach: GnssAttach = GnssAttach.INTERPOLATED  # fixes rarely coincide with radar stamps
     gnss_max_offset_s: float = 0.05  # [s] nearest_state: farther fixes are skipped (logged)
 
     # --- learned (relative-pose) factors ---

@@ -75,7 +75,7 @@ def _attach_gnss(graph: gtsam.NonlinearFactorGraph, fix: GnssFix, i: int, t_i_us
     before_us, after_us = fix.t_us - t_i_us, t_j_us - fix.t_us
     k, dt_us = (i, before_us) if before_us <= after_us else (i + 1, after_us)
     if dt_us > cfg.gnss_max_offset_s * US_PER_S:
-        logger.warning("GNSS fix at t=%d us is %.3f s from the nearest state (max %.3f s): skipped",
+        logger.debug("GNSS fix at t=%d us is %.3f s from the nearest state (max %.3f s): skipped",
                        fix.t_us, dt_us / US_PER_S, cfg.gnss_max_offset_s)
         return False
     factors.add_gnss(graph, k, fix.pos_enu, sigma, arm)

@@ -38,6 +38,12 @@ def read_camera_png(path: str | Path, height: int, width: int) -> np.ndarray:
     if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] not in (3, 4):
         raise DataError(f"{path}: camera PNG must be 8-bit RGB, got shape {img.shape} {img.dtype}")
     rgb = cv2.cvtColor(img, cv2.COLOR_BGR2RGB if img.shape[2] == 3 else cv2.COLOR_BGRA2RGB)
+    return resize_camera(rgb, height, width)
+
+
+def resize_camera(rgb: np.ndarray, height: int, width: int) -> np.ndarray:
+    """(h, w, 3) uint8 RGB -> (height, width, 3) with ``cv2.INTER_AREA`` (unchanged if the size
+    already matches). The one resize of the reader and the streaming estimator."""
     if rgb.shape[:2] != (height, width):
         rgb = cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
     return rgb

@@ -117,7 +117,9 @@ def encode_radar_png(path: str | Path, scan: RadarScan) -> None:
     img[:, 8:10] = scan.encoder.astype("<u2").view(np.uint8).reshape(num_az, 2)
     img[:, 10] = np.where(scan.valid, RADAR_VALID_FLAG, 0).astype(np.uint8)
     img[:, RADAR_META_COLS:] = scan.power
-    ok, buf = cv2.imencode(".png", img)
+    # No PNG row filter: on radar power rows it gives ~10 % smaller files than OpenCV's default
+    # (SUB) and decodes 30-50 % faster (benchmarks/bench_reader.py); still lossless.
+    ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE])
     if not ok:  # pragma: no cover - OpenCV cannot fail on a valid uint8 image
         raise DataError(f"{path}: OpenCV could not encode the radar PNG")
     write_bytes_atomic(path, buf.tobytes())

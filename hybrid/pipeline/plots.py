@@ -68,7 +68,10 @@ def plot_segment_errors(path: Path, metrics: Mapping[str, Mapping]) -> Path:
     a2.set_ylabel("rotation error [deg/100 m]")
     for a in (a1, a2):
         a.grid(alpha=0.3)
-        a.legend()
+        if a.lines:
+            a.legend()
+        else:  # sequence shorter than the shortest (100 m) segment
+            a.text(0.5, 0.5, "no segment >= 100 m", ha="center", transform=a.transAxes)
     return _save(fig, path)
 
 

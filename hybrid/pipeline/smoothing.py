@@ -18,6 +18,7 @@ from graphs.smoother import InitialState, run_smoother
 from graphs.types import GnssFix, ImuSamples, RelativePoseMeasurement, SmootherResult
 from hybrid.bridge import network_to_measurement
 from hybrid.constants import GRAVITY_MPS2
+from hybrid.data.calib import Calibration
 from hybrid.data.config import DataConfig, PoseFrame
 from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import GraphError
@@ -54,11 +55,23 @@ class SmoothingOutput:
     gnss_fixes: list[GnssFix]
 
 
+def pose_frame_extrinsic(calib: Calibration, data_cfg: DataConfig) -> np.ndarray:
+    """(4, 4) ``T_b_<pose_frame>``: the frame the network predicts in, seen from the body."""
+    return calib.T_applanix_radar if data_cfg.pose_frame is PoseFrame.RADAR else np.eye(4)
+
+
+def initial_state(t_us: int, T_w_b0: np.ndarray, first: RelativePoseMeasurement) -> InitialState:
+    """The smoother's first state: ``T_w_b0`` with the velocity of the first relative pose
+    (``R_w_b0 t_01 / dt``; no ground-truth velocity is used). Shared by :func:`smooth` and the
+    streaming :class:`hybrid.estimator.Estimator`."""
+    vel0 = T_w_b0[:3, :3] @ first.T_i_j[:3, 3] / ((first.t1_us - first.t0_us) * 1e-6)
+    return InitialState.make(int(t_us), T_w_b0, vel0)
+
+
 def body_measurements(rel: RelativePoses, sequence: BoreasSequence, data_cfg: DataConfig
                       ) -> list[RelativePoseMeasurement]:
     """Per-frame network outputs -> body-frame GTSAM measurements (through hybrid.bridge)."""
-    T_b_r = (sequence.calib.T_applanix_radar if data_cfg.pose_frame is PoseFrame.RADAR
-             else np.eye(4))
+    T_b_r = pose_frame_extrinsic(sequence.calib, data_cfg)
     out = []
     for k, f in enumerate(rel.frames):
         out.append(network_to_measurement(rel.pose[k], rel.cov[k], T_b_r, f.t0_us, f.t1_us))
@@ -112,10 +125,7 @@ def smooth(sequence: BoreasSequence, rel: RelativePoses, data_cfg: DataConfig,
     T_b_r = sequence.calib.T_applanix_radar
     T_w_b0 = gt.T_world_sensor[0] @ inverse(T_b_r)
     meas = body_measurements(rel, sequence, data_cfg)
-    # Initial velocity from the first relative pose (no ground-truth velocity is used).
-    m0 = meas[0]
-    vel0 = T_w_b0[:3, :3] @ m0.T_i_j[:3, 3] / ((m0.t1_us - m0.t0_us) * 1e-6)
-    init = InitialState.make(int(stamps[0]), T_w_b0, vel0)
+    init = initial_state(int(stamps[0]), T_w_b0, meas[0])
     imu, gravity = imu_samples(sequence) if use_imu else (None, GRAVITY_MPS2)
     fixes = gnss_fixes(sequence, gnss) if gnss is not None else []
     cfg = _graph_config(graph_cfg, sequence, mode, gnss)

@@ -17,6 +17,7 @@ the objects-v1 one does not fit their lidar mounting.
 """
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -86,14 +87,21 @@ def demo_applanix_poses(seq_name: str, demo_root: str | Path | None = None
                         ) -> tuple[np.ndarray, np.ndarray]:
     """Real ``T_enu_applanix`` of a demo drive: stamps (N,) int64 [us] and poses (N, 4, 4).
 
-    Lidar poses mapped to the Applanix frame with the drive's own ``T_applanix_lidar``.
+    Lidar poses mapped to the Applanix frame with the drive's own ``T_applanix_lidar``. Read
+    once per process (cached); the returned arrays are fresh copies.
     """
     root = ASSET_DIR if demo_root is None else Path(demo_root)
-    seq = _seq_dir(root, seq_name)
+    t_us, T = _demo_applanix_poses_cached(seq_name, str(root.resolve()))
+    return t_us.copy(), T.copy()
+
+
+@functools.lru_cache(maxsize=4)
+def _demo_applanix_poses_cached(seq_name: str, root: str) -> tuple[np.ndarray, np.ndarray]:
+    seq = _seq_dir(Path(root), seq_name)
     T_applanix_lidar = _rigid(seq / "calib" / "T_applanix_lidar.txt")
     try:
         table = read_pose_csv(seq / "applanix" / "lidar_poses.csv")
     except DataError as err:
         raise SimulationError(f"boreas-demo:{seq_name}: cannot read its ground truth: {err}") from err
     # T_enu_applanix = T_enu_lidar @ inv(T_applanix_lidar)
-    return table.t_us.copy(), table.T_enu_sensor @ inverse(T_applanix_lidar)
+    return np.array(table.t_us), table.T_enu_sensor @ inverse(T_applanix_lidar)

@@ -94,6 +94,9 @@ class CameraSimulator:
         self._facade_tex = np.concatenate([tex, tex], axis=2)  # two tiles wide: 40 m of wall
         self._tex_px_per_m = tex.shape[1] / _FACADE_TEX_M[0]
         self._lens = self._lens_mask()
+        self._headlight_cone = self._headlight()
+        self._glare_img = self._glare_image()
+        self._noise_field: np.ndarray | None = None
         self._scale = W / 320.0
 
     # --- public API --------------------------------------------------------------------------
@@ -130,28 +133,34 @@ class CameraSimulator:
         shade = np.ones((H, W), np.float32)
         wx = self.weather
         rays = self._rays32
-        # 1. sky: gradient by the elevation of each ray
-        elev = (rays @ R_ec[2].astype(np.float32)) * self._inv_ray_norm
-        a = np.clip(elev * 2.0, 0.0, 1.0)[..., None]
-        sky_lo = np.array(wx.sky_bottom_rgb, np.float32)
-        rgb = sky_lo + a * (np.array(wx.sky_top_rgb, np.float32) - sky_lo)
-        # 2. ground
         n_c = R_ce @ up_w
-        d_c = float(n_c @ (R_ce @ (foot_w - cam_w)))  # plane n_c . X = d_c (d_c < 0: below)
-        inv_z = (rays @ (n_c / d_c).astype(np.float32))
+        d_c = float(n_c @ (R_ce @ (foot_w - cam_w)))  # ground plane n_c . X = d_c (d_c < 0)
+        inv_z = rays @ (n_c / d_c).astype(np.float32)  # 1/z of each pixel's ray on the ground
         ground = inv_z > 1.0 / cfg.max_depth_m
-        if np.any(ground):
-            z = 1.0 / np.maximum(inv_z, np.float32(1.0 / cfg.max_depth_m))
-            depth[ground] = z[ground]
+        any_ground, all_ground = ground.any(axis=1), ground.all(axis=1)
+        r0 = int(np.argmax(any_ground)) if any_ground.any() else H  # first row with ground
+        sky_end = H - int(np.argmax(~all_ground[::-1])) if not all_ground.all() else 0
+        canvas = np.empty((H, W, 3), np.uint8)
+        sky_lo = np.array(wx.sky_bottom_rgb, np.float32)
+        # 1. sky: gradient by the elevation of each ray
+        if sky_end > 0:
+            elev = (rays[:sky_end] @ R_ec[2].astype(np.float32)) * self._inv_ray_norm[:sky_end]
+            a = np.clip(elev * 2.0, 0.0, 1.0)[..., None]
+            sky = sky_lo + a * (np.array(wx.sky_top_rgb, np.float32) - sky_lo)
+            canvas[:sky_end] = (sky * 255.0 + 0.5).astype(np.uint8)
+        # 2. ground, on the rows that have some
+        if r0 < H:
+            band = ground[r0:]
+            z = 1.0 / np.maximum(inv_z[r0:], np.float32(1.0 / cfg.max_depth_m))
+            depth[r0:] = np.where(band, z, np.inf)
             base = np.empty((H, W, 3), np.float32)
             base[:] = _GRASS_RGB
             self._ground_quads(base, n_c, d_c)
             # hit point relative to the world origin, in texels (float64 for the large offset)
-            off = (cam_w[:2] - w.origin_xy) / w.cfg.texture_res_m
             S = w.ground_tile.shape[0]
-            off = np.mod(off, S)
-            hit = (rays @ (R_ec[:2].T / w.cfg.texture_res_m).astype(np.float32)) * z[..., None]
-            tex_px = np.mod(hit + off.astype(np.float32), np.float32(S))
+            off = np.mod((cam_w[:2] - w.origin_xy) / w.cfg.texture_res_m, S).astype(np.float32)
+            hit = (rays[r0:] @ (R_ec[:2].T / w.cfg.texture_res_m).astype(np.float32)) * z[..., None]
+            tex_px = np.mod(hit + off, np.float32(S))
             gain_near = cv2.remap(self._tile, tex_px[..., 0], tex_px[..., 1], cv2.INTER_LINEAR,
                                   borderMode=cv2.BORDER_WRAP)
             gain_far = cv2.remap(self._tile_far, tex_px[..., 0], tex_px[..., 1], cv2.INTER_LINEAR,
@@ -161,10 +170,10 @@ class CameraSimulator:
             gain = gain_near + blend * (gain_far - gain_near)
             far = np.clip((z - 0.7 * cfg.max_depth_m) * np.float32(1.0 / (0.3 * cfg.max_depth_m)),
                           0, 1)[..., None]
-            ground_rgb = base * gain[..., None]
+            ground_rgb = base[r0:] * gain[..., None]
             ground_rgb += far * (sky_lo - ground_rgb)
-            rgb[ground] = ground_rgb[ground]
-        canvas = np.clip(rgb * 255.0, 0, 255).astype(np.uint8)
+            g8 = np.clip(ground_rgb * 255.0 + 0.5, 0, 255).astype(np.uint8)
+            canvas[r0:] = np.where(band[..., None], g8, canvas[r0:]) if r0 < sky_end else g8
         # 3. facades, far to near
         self._facades(canvas, depth, shade)
         # 4. objects, far to near
@@ -207,17 +216,15 @@ class CameraSimulator:
         m = mask.astype(bool)
         if not m.any():
             return False
-        # plane through the polygon: n . X = dd in camera coordinates; 1/z = n . ray / dd
-        nrm = np.cross(poly[1] - poly[0], poly[2] - poly[0])
-        if np.linalg.norm(nrm) < 1e-12 and len(poly) > 3:
-            nrm = np.cross(poly[2] - poly[0], poly[3] - poly[0])
+        # plane through the polygon: n . X = dd in camera coordinates; z = dd / (n . ray)
+        a, b = poly[1] - poly[0], poly[-1] - poly[0]
+        nrm = np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                        a[0] * b[1] - a[1] * b[0]])
         dd = float(nrm @ poly[0])
-        rays = self._rays[y0:y1, x0:x1][m]
         with np.errstate(divide="ignore", invalid="ignore"):
-            z = dd / (rays @ nrm)
-        z = np.where(np.isfinite(z) & (z > 0), z, float(np.mean(poly[:, 2])))
-        dsub = depth[y0:y1, x0:x1]
-        dsub[m] = z
+            z = dd / (self._rays32[y0:y1, x0:x1] @ nrm.astype(np.float32))
+        z = np.where(np.isfinite(z) & (z > 0), z, np.float32(np.mean(poly[:, 2])))
+        np.copyto(depth[y0:y1, x0:x1], z, where=m)
         shade[y0:y1, x0:x1][m] = shade_value
         if canvas is not None and rgb is not None:
             col = tuple(float(c) for c in (np.asarray(rgb, float) * 255.0))
@@ -322,8 +329,13 @@ class CameraSimulator:
             sub = tex[r0:, c0:c1]
             src = np.array([[col0 - c0, th - r0 - 0.5], [col1 - c0, th - r0 - 0.5],
                             [col1 - c0, row0 - r0], [col0 - c0, row0 - r0]], np.float32)
-            M = cv2.getPerspectiveTransform(src, px.astype(np.float32))
-            cv2.warpPerspective(sub, M, (W, H), dst=canvas, flags=cv2.INTER_LINEAR,
+            # warp into the band of rows the wall covers (a contiguous view of the canvas)
+            y0 = max(int(np.floor(px[:, 1].min())), 0)
+            y1 = min(int(np.ceil(px[:, 1].max())) + 1, H)
+            if y1 <= y0:
+                continue
+            M = cv2.getPerspectiveTransform(src, (px - [0.0, y0]).astype(np.float32))
+            cv2.warpPerspective(sub, M, (W, y1 - y0), dst=canvas[y0:y1], flags=cv2.INTER_LINEAR,
                                 borderMode=cv2.BORDER_TRANSPARENT)
 
     def _objects(self, canvas: np.ndarray, depth: np.ndarray, shade: np.ndarray, t_us: int) -> None:
@@ -406,6 +418,17 @@ class CameraSimulator:
         return [(poly, col, s) for _, poly, col, s in faces]
 
     # --- weather ------------------------------------------------------------------------------
+    def _headlight(self) -> np.ndarray | None:
+        """Headlight gain (H, W) at 10 m: a cone about the optical axis, brighter below it."""
+        wx = self.weather
+        if wx.headlight <= 0:
+            return None
+        rays = self._rays
+        off_deg = np.degrees(np.arccos(np.clip(rays[..., 2] / np.linalg.norm(rays, axis=-1), -1, 1)))
+        tilt = np.clip(rays[..., 1] * 3.0 + 0.6, 0.2, 1.0)  # the lamps point slightly down
+        cone = wx.headlight * np.exp(-0.5 * (off_deg / wx.headlight_cone_deg) ** 2) * tilt
+        return cone.astype(np.float32)
+
     def _lens_mask(self) -> np.ndarray | None:
         """Soft mask (H, W) of the persistent lens blobs (drops or flakes), from the world seed."""
         wx, cfg = self.weather, self.cfg
@@ -431,44 +454,63 @@ class CameraSimulator:
         img = rgb * wx.light
         finite = np.isfinite(depth)
         if wx.headlight > 0:  # headlight cone on everything but the sky, ~ 1/z^2 beyond 10 m
-            rays = self._rays
-            cos_a = rays[..., 2] / np.linalg.norm(rays, axis=-1)
-            off = np.degrees(np.arccos(np.clip(cos_a, -1, 1)))
-            # the lamps point slightly down: more light below the horizon line
-            tilt = np.clip(rays[..., 1] * 3.0 + 0.6, 0.2, 1.0)
-            cone = np.exp(-0.5 * (off / wx.headlight_cone_deg) ** 2) * tilt
-            z = np.where(finite, depth, 1e6)
-            lit = wx.headlight * cone * np.minimum((10.0 / np.maximum(z, 1.0)) ** 2, 2.0)
-            img = img + rgb * lit[..., None].astype(np.float32)
-        if wx.fog_beta_per_m > 0:  # Koschmieder: J e^(-beta z) + A (1 - e^(-beta z))
-            trans = np.exp(-wx.fog_beta_per_m * np.where(finite, depth, 1e4)).astype(np.float32)
-            img = img * trans[..., None] + (veil * wx.light) * (1 - trans[..., None])
-        if wx.contrast < 1.0:
-            img = wx.contrast * img + (1.0 - wx.contrast) * veil * wx.light
-        if wx.glare > 0:
-            img = self._glare(img)
+            z = np.where(finite, depth, np.float32(1e6))
+            lit = self._headlight_cone * np.minimum((10.0 / np.maximum(z, 1.0)) ** 2, 2.0)
+            img = img + rgb * lit[..., None]
+        # fog (Koschmieder, J e^(-beta z) + A (1 - e^(-beta z))) then the contrast veil
+        # (c I + (1 - c) A), folded into one blend towards the veil A: I' = A + (I - A) c e^(-beta z)
+        if wx.fog_beta_per_m > 0 or wx.contrast < 1.0:
+            keep = np.float32(wx.contrast)
+            if wx.fog_beta_per_m > 0:
+                keep = keep * np.exp(-wx.fog_beta_per_m * np.where(finite, depth, np.float32(1e4)))
+                keep = keep.astype(np.float32)[..., None]
+            a = veil * np.float32(wx.light)
+            img = a + (img - a) * keep
+        if self._glare_img is not None:
+            img = img + self._glare_img
         if wx.particles > 0:
             img = self._particles(img, rng)
-        if self._lens is not None:
+        if self._lens is not None:  # drops/flakes on the lens: a smeared, veiled copy
             m = self._lens[..., None]
-            smeared = cv2.GaussianBlur(img, (0, 0), 5.0 * s)
+            half = cv2.pyrDown(img)
+            smeared = cv2.resize(cv2.GaussianBlur(half, (0, 0), 2.5 * s), (W, H),
+                                 interpolation=cv2.INTER_LINEAR)
             blob = 0.6 * smeared + 0.4 * veil * max(wx.light, 0.3)
-            img = img * (1 - m) + blob * m
+            img = img + (blob - img) * m
         if wx.blur_sigma_px > 0:
             img = cv2.GaussianBlur(img, (0, 0), wx.blur_sigma_px * s)
         if wx.shot_noise > 0 or wx.read_noise > 0:
             sigma = np.sqrt(wx.shot_noise ** 2 * np.clip(img, 0, 1) + wx.read_noise ** 2)
-            img = img + sigma * rng.standard_normal(img.shape).astype(np.float32)
+            img = img + sigma * self._noise(rng)
         return np.clip(img * 255.0 + 0.5, 0, 255).astype(np.uint8)
 
-    def _glare(self, img: np.ndarray) -> np.ndarray:
+    def _noise(self, rng: np.random.Generator) -> np.ndarray:
+        """(H, W, 3) float32 unit gaussian noise: a random window of a 2x larger field drawn once
+        (drawing 250k normals per frame would cost more than rendering), randomly flipped."""
+        H, W = self.cfg.height, self.cfg.width
+        if self._noise_field is None:
+            field_rng = sensor_rng(self.world.seed, "camera/noise")
+            self._noise_field = field_rng.standard_normal((2 * H, 2 * W, 3), dtype=np.float32)
+        dy, dx = int(rng.integers(H)), int(rng.integers(W))
+        out = self._noise_field[dy:dy + H, dx:dx + W]
+        flip = int(rng.integers(4))
+        if flip & 1:
+            out = out[::-1]
+        if flip & 2:
+            out = out[:, ::-1]
+        return -out if rng.random() < 0.5 else out
+
+    def _glare_image(self) -> np.ndarray | None:
+        """Additive (H, W, 3) sun bloom, veiling halo and flare ghosts (fixed in the image)."""
         wx, cfg = self.weather, self.cfg
-        H, W = img.shape[:2]
+        if wx.glare <= 0:
+            return None
+        H, W = cfg.height, cfg.width
         u, v = np.meshgrid(np.arange(W, dtype=np.float32), np.arange(H, dtype=np.float32))
         cx, cy = wx.glare_xy[0] * W, wx.glare_xy[1] * H
         r2 = ((u - cx) ** 2 + (v - cy) ** 2) / (W * W)
         bloom = wx.glare * (2.5 * np.exp(-r2 / (2 * 0.05 ** 2)) + 0.6 * np.exp(-r2 / (2 * 0.2 ** 2)))
-        out = img + bloom[..., None] * np.array([1.0, 0.95, 0.8], np.float32)
+        out = bloom[..., None] * np.array([1.0, 0.95, 0.8], np.float32)
         # flare ghosts mirrored through the image centre
         for k, (frac, rad, gain) in enumerate(((-0.5, 0.04, 0.35), (-1.0, 0.08, 0.25),
                                                (0.4, 0.025, 0.3))):
@@ -477,7 +519,7 @@ class CameraSimulator:
             g2 = ((u - gx) ** 2 + (v - gy) ** 2) / (W * W)
             out = out + (wx.glare * gain * np.exp(-g2 / (2 * rad ** 2)))[..., None] * \
                 np.array([0.9, 1.0, 0.8 + 0.1 * k], np.float32)
-        return out
+        return out.astype(np.float32)
 
     def _particles(self, img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         wx, cfg = self.weather, self.cfg

@@ -101,8 +101,10 @@ class FaultConfig:
 
     ``camera_blackouts``/``imu_gaps`` are (start_s, end_s) intervals; ``radar_drop`` scans chosen
     at random (seeded) have no file; ``timestamp_jitter_us`` is the 1-sigma error added to the
-    *reported* stamp of every radar scan and camera image (their content and ground truth stay
-    at the true time); ``corrupt`` names sensors (``radar``, ``camera``) of which one file in
+    *reported* stamp of every radar scan and camera image (file name, azimuth stamps): the
+    content is sensed at the true time while the ground-truth pose files, like a dataset's
+    interpolated ground truth, use the reported stamps; ``corrupt`` names sensors (``radar``,
+    ``camera``) of which one file in
     the middle of the sequence is truncated to half its bytes.
     """
 

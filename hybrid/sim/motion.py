@@ -63,7 +63,7 @@ def _rates_from_euler(ang: np.ndarray, d1: np.ndarray, d2: np.ndarray) -> tuple[
     return omega, alpha
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Motion:
     """A smooth trajectory of the Applanix frame, valid for stamps in ``[t_fit0_us, t_fit1_us]``.
 

@@ -43,6 +43,7 @@ from hybrid.configio import to_dict
 from hybrid.constants import GT_HZ, IMU_HZ
 from hybrid.data.calib import Calibration, write_calibration
 from hybrid.data.camera import write_camera_png
+from hybrid.data.fileio import write_text_atomic
 from hybrid.data.gnss import write_gnss_csv
 from hybrid.data.imu import ImuData, write_imu_csv
 from hybrid.data.poses import PoseTable, write_pose_csv
@@ -384,9 +385,11 @@ def simulate_sequence(out_dir: str | Path, trajectory_spec: str, weather: str, s
                          len(radar_stamps), len(cam_written), dropped, corrupted,
                          motion.length_m())
         text = yaml.safe_dump(meta, sort_keys=False, default_flow_style=None, width=100)
-        (tmp / METADATA_FILE).write_text(text, encoding="utf-8")
+        write_text_atomic(tmp / METADATA_FILE, text)
 
-        os.chmod(tmp, 0o755)  # mkdtemp creates 0700
+        # mkdtemp/mkstemp create private 0700/0600 entries; a dataset is meant to be shared.
+        for path in (tmp, *tmp.rglob("*")):
+            os.chmod(path, 0o755 if path.is_dir() else 0o644)
         if final.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{name}.", suffix=".old", dir=out_dir))
             os.replace(final, old / name)

@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from hybrid.data.camera import read_camera_png, write_camera_png
+from hybrid.data.camera import read_camera_png, resize_camera, write_camera_png
 from hybrid.errors import DataError
 
 
@@ -73,3 +73,9 @@ def test_write_rejects_wrong_shape(tmp_path: Path) -> None:
         write_camera_png(tmp_path / "bad.png", np.zeros((4, 4), np.uint8))
     with pytest.raises(DataError, match=r"float32"):
         write_camera_png(tmp_path / "bad.png", np.zeros((4, 4, 3), np.float32))
+
+
+def test_resize_camera_keeps_matching_size() -> None:
+    rgb = np.random.default_rng(2).integers(0, 256, (8, 12, 3), dtype=np.uint8)
+    assert resize_camera(rgb, 8, 12) is rgb
+    assert resize_camera(rgb, 4, 6).shape == (4, 6, 3)

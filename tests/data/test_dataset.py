@@ -114,3 +114,12 @@ def test_camera_gap_is_invalid_per_stamp(tmp_path: Path) -> None:
 def test_bad_window_raises(seq_dir: Path) -> None:
     with pytest.raises(DataError, match=r"window and stride must be >= 1, got 0, 1"):
         FrameWindowDataset([seq_dir], CFG, window=0)
+
+
+def test_load_window_any_length(seq_dir: Path) -> None:
+    ds = FrameWindowDataset([seq_dir], CFG, window=2)
+    whole = ds.load_window(0, 0, 6)
+    assert tuple(whole["radar"].shape) == (7, 1, 32, 32) and tuple(whole["target"].shape) == (6, 6)
+    np.testing.assert_array_equal(whole["target"][2:4].numpy(), ds[2]["target"].numpy())
+    with pytest.raises(DataError, match=r"boreas-sim-test: no frames at 9\.\.10"):
+        ds.load_window(0, 9, 2)

@@ -31,7 +31,8 @@ def test_discovery_and_lazy_listing(seq_dir: Path) -> None:
     assert scan.t_us == seq.radar_stamps_us[2] and scan.power.shape == (32, 48)
     img = seq.load_camera(0, 12, 16)
     assert img.shape == (12, 16, 3) and img.dtype == np.uint8
-    assert seq.load_camera(0).shape == (256, 320, 3)  # configured size
+    cfg = DataConfig()
+    assert seq.load_camera(0).shape == (cfg.camera_height, cfg.camera_width, 3)  # configured size
 
 
 def test_imu_frames_and_gravity_are_explicit(seq_dir: Path) -> None:

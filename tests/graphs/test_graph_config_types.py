@@ -15,7 +15,7 @@ def test_default_yaml_graph_section_loads():
                                  "graph.gnss_lever_arm_m=[0, 1.2, 1.5]"]).graph
     assert cfg.solver is SolverKind.BATCH and cfg.robust_kernel is RobustKernel.HUBER
     assert cfg.gnss_lever_arm_m == (0.0, 1.2, 1.5)
-    assert cfg.gnss_attach is GnssAttach.NEAREST_STATE
+    assert cfg.gnss_attach is GnssAttach.INTERPOLATED
 
 
 def test_unknown_graph_key_is_named():

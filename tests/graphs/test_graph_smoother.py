@@ -249,10 +249,10 @@ def test_learned_covariance_scale_and_floor():
 
 
 def test_gnss_beyond_max_offset_is_skipped_and_logged(caplog):
-    cfg = GraphConfig(gnss_max_offset_s=0.05)
+    cfg = GraphConfig(gnss_max_offset_s=0.05, gnss_attach="nearest_state")
     sm = IncrementalSmoother(cfg, 0.0, InitialState.make(0, np.eye(4)), use_imu=False)
     far = GnssFix(125_000, np.array([50.0, 0.0, 0.0]), np.full(3, 0.1))  # 125 ms from both states
-    with caplog.at_level("WARNING", logger="graphs.smoother"):
+    with caplog.at_level("DEBUG", logger="graphs.smoother"):
         est = sm.add_state(250_000, _rel(0, 250_000), gnss_fixes=[far])
     assert "0.125 s from the nearest state (max 0.050 s): skipped" in caplog.text
     np.testing.assert_allclose(est.T_w_b[:3, 3], [2.0, 0.0, 0.0], atol=1e-9)

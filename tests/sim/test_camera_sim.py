@@ -26,7 +26,10 @@ CAMERA_HEIGHT_M = 1.7 + 0.2  # WorldConfig.ground_below_applanix_m + 0.2
 ORIGIN = np.array([6.2e5, 4.85e6, 150.0])
 # Flow must be at least this much worse (median LK end-point error) in bad weather.
 MIN_FLOW_DEGRADATION = 2.0
-MAX_CLEAR_FLOW_EPE_PX = 1.5
+# Median LK end-point error in clear weather: on a real drive (turns at 20 deg/s, 10 m/s, flows
+# of 5-30 px at 10 Hz, LK's aperture problem on kerbs) and for one controlled step.
+MAX_CLEAR_FLOW_EPE_PX = 2.0
+MAX_STEP_FLOW_EPE_PX = 0.5
 
 
 def _bare(world: World, **objects) -> World:
@@ -133,6 +136,20 @@ def test_camera_carries_the_motion_in_clear_weather(flow_errors):
 @pytest.mark.parametrize("name", ["snow", "rain", "night"])
 def test_bad_weather_loses_the_flow(flow_errors, name):
     assert flow_errors[name] >= MIN_FLOW_DEGRADATION * flow_errors["sunny"], flow_errors
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 1.5])
+def test_rendering_is_consistent_with_the_depth(straight_world, yaw_deg):
+    """One 10 Hz step of 0.8 m (8 m/s) with a turn: LK tracks follow render_depth's flow."""
+    sim = CameraSimulator(straight_world, CFG, weather_params("sunny"), K, T_APPLANIX_CAMERA)
+    T_enu_applanix = make_pose(rot_z(-np.pi / 2), ORIGIN + [35.0, 0.0, 0.0])
+    T0 = T_enu_applanix @ T_APPLANIX_CAMERA
+    T1 = T_enu_applanix @ make_pose(rot_z(np.deg2rad(yaw_deg)), [0.0, 0.8, 0.0]) @ T_APPLANIX_CAMERA
+    rng = sensor_rng(0, "camera")
+    flow, valid = motion_flow(sim.render_depth(T0, 0), K, inverse(T0) @ T1)
+    assert np.median(np.linalg.norm(flow[valid], axis=-1)) > 2.0  # the image really moves
+    epe = tracked_flow_error(sim.render(T0, 0, rng), sim.render(T1, 0, rng), flow, valid)
+    assert epe < MAX_STEP_FLOW_EPE_PX
 
 
 def test_motion_flow_of_a_pure_rotation():

@@ -1,7 +1,6 @@
 """Fault injection: spec parsing, per-fault helpers, and a faulted sequence the reader survives."""
 from __future__ import annotations
 
-import dataclasses
 
 import numpy as np
 import pytest

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hybrid.constants import GRAVITY_MPS2, IMU_HZ
-from hybrid.data.calib import Calibration, DEFAULT_T_APPLANIX_IMU
+from hybrid.data.calib import DEFAULT_T_APPLANIX_IMU
 from hybrid.data.imu import ImuFrame, read_imu_csv, slice_imu
 from hybrid.data.sequence import BoreasSequence
 from hybrid.geometry import inverse, rotation_angle, so3_exp
@@ -127,4 +127,3 @@ def test_lever_arm_of_the_imu_adds_rotation_terms():
     centripetal = np.cross(w, np.cross(w, T[:3, 3])) + np.cross(m.angular_acceleration_b(t), T[:3, 3])
     np.testing.assert_allclose((b.raw.acc - a.raw.acc) @ R_b_imu.T, centripetal, atol=1e-9)
     np.testing.assert_array_equal(a.applanix.acc, b.applanix.acc)  # imu.csv: Applanix origin
-    assert isinstance(moved, Calibration)

@@ -1,0 +1,239 @@
+"""``hybrid evaluate``: the paper's tables over many sequences, models and trajectories.
+
+Models are checkpoints (RaCI-Net variants: two-stage, soft fusion, ablations) or classical
+baselines named ``baseline:radar-icp`` (strongest returns + point-to-point ICP, no learning,
+with fixed covariances) — all go through the same open-loop / smoothed / smoothed+GNSS path.
+
+Aggregation follows the paper / pyboreas: the KITTI errors are averaged over the segments of a
+sequence, then over sequences (per segment length, per weather, and overall).
+
+Writes ``OUT/results.md``, ``OUT/per_sequence.csv``, ``OUT/per_length.csv``,
+``OUT/per_weather.csv`` and ``OUT/results.json`` (atomically).
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import logging
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hybrid.config import Config, load_config
+from hybrid.data.sequence import BoreasSequence, find_sequences
+from hybrid.errors import DataError
+from hybrid.geometry import inverse, se3_log
+from hybrid.pipeline.inference import load_model, predict_sequence, resolve_device
+from hybrid.pipeline.run_sequence import _write_text_atomic
+from hybrid.pipeline.smoothing import GnssOptions, pose_nees, smooth, trajectory_metrics
+from hybrid.pipeline.sources import RelativePoses
+from hybrid.report import markdown_table
+
+log = logging.getLogger(__name__)
+
+TRAJECTORIES = ("open_loop", "smoothed", "smoothed_gnss")
+BASELINE_PREFIX = "baseline:"
+# Fixed 1-sigma of the ICP baseline's relative poses [t(3) m, r(3) rad] for the smoother:
+# the tolerance its tests state for clear weather (0.3 m, 0.5 deg), z/roll/pitch unobserved.
+ICP_SIGMAS = np.array([0.3, 0.3, 0.5, np.radians(1.0), np.radians(1.0), np.radians(0.5)])
+
+
+def coverage(result, gt_body: np.ndarray, skip_first: int = 1) -> dict[str, float]:
+    """Fraction of per-component pose errors inside the 1σ and 2σ of the marginals
+    (Gaussian: 0.683 and 0.954)."""
+    z = []
+    for k in range(skip_first, len(result.t_us)):
+        cov = result.cov_rot_trans[k]
+        if not np.all(np.isfinite(cov)):
+            continue
+        e = se3_log(inverse(result.T_w_b[k]) @ gt_body[k])
+        z.append(np.abs(e) / np.sqrt(np.diag(cov)))
+    if not z:
+        return {"cov_1sigma": float("nan"), "cov_2sigma": float("nan")}
+    z = np.concatenate(z)
+    return {"cov_1sigma": float(np.mean(z <= 1.0)), "cov_2sigma": float(np.mean(z <= 2.0))}
+
+
+def _icp_relative_poses(seq: BoreasSequence, cfg: Config) -> RelativePoses:
+    from hybrid.baselines.radar_icp import register_scans
+    from hybrid.data.frames import build_frames
+    from hybrid.data.radar import decode_radar_png
+    from hybrid.geometry import pose_to_vec
+
+    frames = build_frames(seq, cfg.data)
+    poses, prev_T = [], None
+    for f in frames:
+        s0 = decode_radar_png(f.radar_path0, seq.range_res_m, seq.radar_bins)
+        s1 = decode_radar_png(f.radar_path1, seq.range_res_m, seq.radar_bins)
+        T = register_scans(s0, s1, T_init=prev_T)
+        poses.append(pose_to_vec(T))
+        prev_T = T
+    cov = np.broadcast_to(np.diag(ICP_SIGMAS**2), (len(frames), 6, 6)).copy()
+    return RelativePoses(frames=frames, pose=np.stack(poses), cov=cov, masks={})
+
+
+class _Model:
+    """A model to evaluate: a checkpoint, or a named classical baseline."""
+
+    def __init__(self, spec: str, overrides: tuple[str, ...], config_path, device) -> None:
+        self.spec = spec
+        if spec.startswith(BASELINE_PREFIX):
+            kind = spec[len(BASELINE_PREFIX):]
+            if kind != "radar-icp":
+                raise DataError(f"unknown baseline {spec!r}; known: baseline:radar-icp")
+            self.name, self.model = kind, None
+            self.cfg = load_config(config_path, overrides)
+        else:
+            path = Path(spec)
+            self.model, self.cfg, _ = load_model(path, device, overrides, config_path)
+            self.name = path.parent.name if path.stem in ("best", "last") else path.stem
+        self.device = device
+
+    def relative_poses(self, seq: BoreasSequence) -> RelativePoses:
+        if self.model is None:
+            return _icp_relative_poses(seq, self.cfg)
+        pred = predict_sequence(self.model, seq, self.cfg.data, self.device,
+                                chunk=self.cfg.train.val_chunk)
+        return RelativePoses(frames=pred.frames, pose=pred.pose, cov=pred.cov, masks=pred.masks,
+                             flags=pred.flags)
+
+
+def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str = "batch"
+                      ) -> dict[str, Any]:
+    """Metrics of one model on one sequence for each trajectory kind."""
+    seq = BoreasSequence(seq_path, model.cfg.data)
+    rel = model.relative_poses(seq)
+    runs = {"smoothed": smooth(seq, rel, model.cfg.data, model.cfg.graph, mode)}
+    if use_gnss:
+        runs["smoothed_gnss"] = smooth(seq, rel, model.cfg.data, model.cfg.graph, mode,
+                                       gnss=GnssOptions(rate_hz=1.0, sigma_m=1.5))
+    gt = runs["smoothed"].ground_truth
+    gt_body = gt.T_world_sensor @ inverse(seq.calib.T_applanix_radar)
+    out: dict[str, Any] = {"sequence": seq.name, "weather": seq.weather,
+                           "length_m": gt.path_length_m(),
+                           "open_loop": trajectory_metrics(gt, runs["smoothed"].open_loop)}
+    for name, run in runs.items():
+        m = trajectory_metrics(gt, run.smoothed)
+        m["nees"] = pose_nees(run.smoothed_result, gt_body)
+        m.update(coverage(run.smoothed_result, gt_body))
+        out[name] = m
+    return out
+
+
+def _mean(vals: list[float | None]) -> float | None:
+    vals = [v for v in vals if v is not None and np.isfinite(v)]
+    return float(np.mean(vals)) if vals else None
+
+
+def aggregate(per_seq: list[dict[str, Any]]) -> dict[str, Any]:
+    """Average over sequences: overall, per segment length and per weather, per trajectory."""
+    agg: dict[str, Any] = {}
+    for traj in TRAJECTORIES:
+        rows = [r[traj] for r in per_seq if traj in r]
+        if not rows:
+            continue
+        entry = {k: _mean([r.get(k) for r in rows])
+                 for k in ("t_err_pct", "r_err_deg_per_100m", "ate_m", "nees", "cov_1sigma",
+                           "cov_2sigma")}
+        by_len: dict[int, list] = defaultdict(list)
+        for r in rows:
+            for pl in r.get("per_length", []):
+                by_len[int(pl["length_m"])].append(pl)
+        entry["per_length"] = [{"length_m": L,
+                                "t_err_pct": _mean([p["t_err_pct"] for p in ps]),
+                                "r_err_deg_per_100m": _mean([p["r_err_deg_per_100m"] for p in ps])}
+                               for L, ps in sorted(by_len.items())]
+        by_weather: dict[str, list] = defaultdict(list)
+        for r in per_seq:
+            if traj in r:
+                by_weather[r["weather"]].append(r[traj])
+        entry["per_weather"] = {w: {"t_err_pct": _mean([x.get("t_err_pct") for x in xs]),
+                                    "r_err_deg_per_100m": _mean([x.get("r_err_deg_per_100m")
+                                                                 for x in xs]),
+                                    "ate_m": _mean([x.get("ate_m") for x in xs]),
+                                    "sequences": len(xs)}
+                                for w, xs in sorted(by_weather.items())}
+        agg[traj] = entry
+    return agg
+
+
+def _csv(rows: list[list[Any]], header: list[str]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(header)
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def format_results(results: dict[str, dict[str, Any]]) -> tuple[str, dict[str, str]]:
+    """Markdown report and CSV texts from ``{model: {"aggregate": .., "sequences": [..]}}``."""
+    md = ["# Evaluation", ""]
+    summary, per_len, per_w, per_s = [], [], [], []
+    lengths = sorted({pl["length_m"] for r in results.values() for t in r["aggregate"].values()
+                      for pl in t["per_length"]})
+    for model, r in results.items():
+        for traj, a in r["aggregate"].items():
+            summary.append([model, traj, a["t_err_pct"], a["r_err_deg_per_100m"], a["ate_m"],
+                            a["nees"], a["cov_1sigma"], a["cov_2sigma"]])
+            by_len = {pl["length_m"]: pl for pl in a["per_length"]}
+            per_len.append([model, traj] + [
+                f"{by_len[L]['t_err_pct']:.2f}/{by_len[L]['r_err_deg_per_100m']:.2f}"
+                if L in by_len and by_len[L]["t_err_pct"] is not None else None for L in lengths])
+            for w, x in a["per_weather"].items():
+                per_w.append([model, traj, w, x["t_err_pct"], x["r_err_deg_per_100m"], x["ate_m"],
+                              x["sequences"]])
+        for s in r["sequences"]:
+            for traj in TRAJECTORIES:
+                if traj in s:
+                    per_s.append([model, s["sequence"], s["weather"], round(s["length_m"], 1),
+                                  traj, s[traj].get("t_err_pct"),
+                                  s[traj].get("r_err_deg_per_100m"), s[traj].get("ate_m"),
+                                  s[traj].get("nees")])
+    h_sum = ["model", "trajectory", "t_err [%]", "r_err [deg/100m]", "ATE [m]", "NEES (6 = ideal)",
+             "1σ cover (0.68)", "2σ cover (0.95)"]
+    md += ["## Overall (KITTI metric averaged over 100–800 m segments, then sequences)", "",
+           markdown_table(h_sum, summary), ""]
+    md += ["## Per segment length (t_err % / r_err °/100 m)", "",
+           markdown_table(["model", "trajectory"] + [f"{L} m" for L in lengths], per_len), ""]
+    h_w = ["model", "trajectory", "weather", "t_err [%]", "r_err [deg/100m]", "ATE [m]",
+           "sequences"]
+    md += ["## Per weather", "", markdown_table(h_w, per_w), ""]
+    h_s = ["model", "sequence", "weather", "length [m]", "trajectory", "t_err [%]",
+           "r_err [deg/100m]", "ATE [m]", "NEES"]
+    csvs = {"per_sequence.csv": _csv(per_s, h_s), "per_length.csv": _csv(per_len, ["model", "trajectory"] + [str(L) for L in lengths]),
+            "per_weather.csv": _csv(per_w, h_w), "summary.csv": _csv(summary, h_sum)}
+    return "\n".join(md), csvs
+
+
+def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str | Path,
+             split: str = "test", use_gnss: bool = True, overrides: tuple[str, ...] = (),
+             config_path: str | Path | None = None, device: str | None = None,
+             mode: str = "batch") -> str:
+    """Evaluate every model on every sequence of ``data_dir/split`` (or ``data_dir``)."""
+    data_dir = Path(data_dir)
+    root = data_dir / split if (data_dir / split).is_dir() else data_dir
+    seqs = find_sequences(root)
+    if not seqs:
+        raise DataError(f"{root}: no sequences to evaluate")
+    dev = resolve_device(device)
+    results: dict[str, dict[str, Any]] = {}
+    from tqdm import tqdm
+
+    for spec in checkpoints:
+        model = _Model(str(spec), overrides, config_path, dev)
+        per_seq = [evaluate_sequence(model, p, use_gnss, mode)
+                   for p in tqdm(seqs, desc=f"evaluate {model.name}", unit="seq", disable=None)]
+        name = model.name
+        while name in results:
+            name += "'"
+        results[name] = {"spec": str(spec), "sequences": per_seq, "aggregate": aggregate(per_seq)}
+    out_dir = Path(out_dir)
+    md, csvs = format_results(results)
+    _write_text_atomic(out_dir / "results.json", json.dumps(results, indent=2))
+    for fname, text in csvs.items():
+        _write_text_atomic(out_dir / fname, text)
+    _write_text_atomic(out_dir / "results.md", md + "\n")
+    return md

@@ -1,0 +1,112 @@
+"""run-sequence / evaluate end to end on tiny simulated sequences, and the graph with a
+perturbed-ground-truth source (known, correct covariances)."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from graphs.config import GraphConfig
+from hybrid.cli import main
+from hybrid.data.frames import build_frames
+from hybrid.data.sequence import BoreasSequence
+from hybrid.pipeline.evaluate import evaluate
+from hybrid.pipeline.smoothing import GnssOptions, pose_nees, smooth, trajectory_metrics
+from hybrid.pipeline.sources import perturbed_ground_truth
+from hybrid.geometry import inverse
+from hybrid.trajectory import read_boreas_odometry, read_tum
+from tiny import tiny_config
+
+
+def test_run_sequence_cli_smoke(tiny_dataset, tiny_checkpoint, tmp_path, capsys):
+    seq = next((tiny_dataset / "val").iterdir())
+    out = tmp_path / "run"
+    rc = main(["run-sequence", str(seq), "--checkpoint", str(tiny_checkpoint), "--out", str(out),
+               "--gnss", "--json"])
+    assert rc == 0
+    printed = json.loads(capsys.readouterr().out)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert printed == metrics
+    for name in ("open_loop", "smoothed", "smoothed_gnss"):
+        for key in ("t_err_pct", "r_err_deg_per_100m", "ate_m", "per_length"):
+            assert key in metrics[name]
+        assert np.isfinite(metrics[name]["ate_m"])
+    assert np.isfinite(metrics["smoothed"]["nees"])
+    n_states = metrics["frames"] + 1
+    for name in ("open_loop", "smoothed", "smoothed_gnss"):
+        assert len(read_boreas_odometry(out / "trajectories" / f"{name}.txt")) == n_states
+        assert len(read_tum(out / "trajectories" / f"{name}.tum")) == n_states
+    cov_lines = (out / "trajectories" / "smoothed_cov.csv").read_text().splitlines()
+    assert cov_lines[0].startswith("t_us,c_rot_x_rot_x") and len(cov_lines) == n_states + 1
+    for png in ("trajectories", "segment_errors", "attention_masks", "covariance_ellipses"):
+        assert (out / "plots" / f"{png}.png").stat().st_size > 1000
+
+
+def test_run_sequence_incremental_table(tiny_dataset, tiny_checkpoint, tmp_path, capsys):
+    seq = next((tiny_dataset / "test").iterdir())  # has a camera blackout and a dropped scan
+    rc = main(["run-sequence", str(seq), "--checkpoint", str(tiny_checkpoint), "--out",
+               str(tmp_path / "inc"), "--mode", "incremental"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "open_loop" in out and "smoothed" in out
+    m = json.loads((tmp_path / "inc" / "metrics.json").read_text())
+    assert m["mode"] == "incremental" and np.isfinite(m["smoothed"]["ate_m"])
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--checkpoint", "{tmp}/missing.pt"], "checkpoint not found"),
+    (["--checkpoint", "{ckpt}", "{tmp}/no-such-sequence"], "no-such-sequence"),
+])
+def test_run_sequence_bad_input_one_line_exit_2(args, needle, tmp_path, tiny_checkpoint, capsys):
+    args = [a.format(tmp=tmp_path, ckpt=tiny_checkpoint) for a in args]
+    rc = main(["run-sequence", *args, "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_perturbed_ground_truth_smoothing_beats_open_loop(long_tiny_sequence):
+    """Correct covariances: smoothing with IMU must beat open loop, and NEES ~ 6."""
+    cfg = tiny_config()
+    seq = BoreasSequence(long_tiny_sequence, cfg.data)
+    frames = build_frames(seq, cfg.data)
+    sig = np.array([0.05, 0.05, 0.05, np.radians(0.3), np.radians(0.3), np.radians(0.3)])
+    open_t, smooth_t, nees = [], [], []
+    for seed in range(3):
+        rel = perturbed_ground_truth(frames, sig, seed=seed)
+        out = smooth(seq, rel, cfg.data, GraphConfig(), "batch")
+        gt_body = out.ground_truth.T_world_sensor @ inverse(seq.calib.T_applanix_radar)
+        open_t.append(trajectory_metrics(out.ground_truth, out.open_loop)["t_err_pct"])
+        smooth_t.append(trajectory_metrics(out.ground_truth, out.smoothed)["t_err_pct"])
+        nees.append(pose_nees(out.smoothed_result, gt_body))
+    assert np.mean(smooth_t) < np.mean(open_t), (open_t, smooth_t)
+    assert 0.5 * 6 <= np.mean(nees) <= 2.0 * 6, nees
+
+
+def test_gnss_pulls_trajectory_within_noise(long_tiny_sequence):
+    cfg = tiny_config()
+    seq = BoreasSequence(long_tiny_sequence, cfg.data)
+    frames = build_frames(seq, cfg.data)
+    # A strongly drifting source (biased yaw) with honest-looking covariances.
+    rel = perturbed_ground_truth(frames, np.array([0.2, 0.2, 0.2, 0.01, 0.01, 0.01]), seed=1)
+    rel.pose[:, 5] += np.radians(1.0)
+    out = smooth(seq, rel, cfg.data, GraphConfig(), "batch",
+                 gnss=GnssOptions(derive=True, rate_hz=1.0, sigma_m=1.5, seed=2))
+    err = np.linalg.norm(out.smoothed.positions - out.ground_truth.positions, axis=1)
+    err_open = np.linalg.norm(out.open_loop.positions - out.ground_truth.positions, axis=1)
+    assert np.sqrt(np.mean(err**2)) <= 1.5
+    assert np.sqrt(np.mean(err_open**2)) > 3.0
+
+
+def test_evaluate_tables(tiny_dataset, tiny_checkpoint, tmp_path):
+    md = evaluate([tiny_checkpoint, "baseline:radar-icp"], tiny_dataset, tmp_path / "ev",
+                  split="val", use_gnss=True)
+    assert "## Per weather" in md and "radar-icp" in md and "night" in md
+    for f in ("results.md", "results.json", "per_sequence.csv", "per_length.csv",
+              "per_weather.csv", "summary.csv"):
+        assert (tmp_path / "ev" / f).is_file()
+    res = json.loads((tmp_path / "ev" / "results.json").read_text())
+    assert set(res) == {tiny_checkpoint.parent.name, "radar-icp"}
+    icp = res["radar-icp"]["aggregate"]["smoothed"]
+    assert icp["ate_m"] is not None and icp["ate_m"] < 5.0
