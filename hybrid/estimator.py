@@ -290,6 +290,13 @@ class Estimator:
         """Radar intervals waiting for their inputs."""
         return len(self._pending)
 
+    @property
+    def buffer_sizes(self) -> dict[str, int]:
+        """Buffered messages: ``imu`` samples, ``camera`` images, ``gnss`` fixes, ``pending``
+        radar intervals (bounded: older than any pending frame needs is dropped)."""
+        return {"imu": len(self._imu_t), "camera": len(self._cam_t), "gnss": len(self._gnss),
+                "pending": len(self._pending)}
+
     def result(self):
         """The smoothed trajectory so far (``graphs.types.SmootherResult``, body frame; the full
         ISAM2 estimate of every state, as ``run_sequence(mode="incremental")`` reports it).
@@ -675,3 +682,7 @@ class Estimator:
             self._cam_img.popleft()
         for t in [t for t in self._cam_choice if t < t_need]:
             del self._cam_choice[t]
+        # GNSS: fixes before the oldest interval can no longer be attached.
+        while self._gnss and self._gnss[0].t_us < t_need:
+            log.debug("GNSS fix at t=%d us before the state at t=%d us: dropped",
+                      self._gnss.popleft().t_us, t_need)

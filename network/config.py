@@ -62,7 +62,7 @@ class ModelConfig:
     use_imu: bool = True
 
     # --- radar encoder (Under the Radar) ---
-    radar_unet_channels: tuple[int, ...] = (8, 16, 32, 64)  # one entry per UNet level
+    radar_unet_channels: tuple[int, ...] = (4, 8, 16, 32)  # one entry per UNet level
     radar_patch_px: int = 16  # keypoint patch side; N = (radar_px / radar_patch_px)^2 keypoints
     radar_match_temperature: float = 0.01
     # The dense matcher compares every keypoint with every cell of the target descriptor map.

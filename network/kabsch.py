@@ -18,6 +18,15 @@ import torch
 from network.shapes import check_shape
 
 _EPS = 1e-9
+_R2_EPS = 1e-12  # below this x^2 + y^2 the angle of (x, y) is defined as 0
+
+
+def safe_atan2(y: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """``atan2(y, x)``, 0 where ``x^2 + y^2 < 1e-12``, with finite gradients everywhere."""
+    tiny = x * x + y * y < _R2_EPS
+    x_safe = torch.where(tiny, torch.ones_like(x), x)
+    y_safe = torch.where(tiny, torch.zeros_like(y), y)
+    return torch.where(tiny, torch.zeros_like(x), torch.atan2(y_safe, x_safe))
 
 
 def pixel_to_metres(uv_px: torch.Tensor, radar_px: int, res_m: float) -> torch.Tensor:
@@ -65,7 +74,7 @@ def weighted_kabsch_2d(
     b = tgt_m - centroid_tgt[:, None]
     cos_term = (w * (a * b).sum(-1)).sum(-1)  # C = Σ w a·b
     sin_term = (w * (a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0])).sum(-1)  # S = Σ w a×b
-    yaw = torch.atan2(sin_term, cos_term)  # argmax_yaw Σ w b·R(yaw)a
+    yaw = safe_atan2(sin_term, cos_term)  # argmax_yaw Σ w b·R(yaw)a (0 if degenerate)
     rot = yaw_to_matrix(yaw)  # (B, 2, 2)
     t = centroid_tgt - (rot @ centroid_src[..., None])[..., 0]  # t = c_tgt - R c_src
     return torch.cat([t, yaw[:, None]], dim=-1)

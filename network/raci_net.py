@@ -101,7 +101,9 @@ class RaciNet(nn.Module):
         )
 
     # ------------------------------------------------------------------ inputs
-    def _window(self, radar, camera, imu) -> tuple[int, int, torch.Tensor]:
+    def _window(
+        self, radar: torch.Tensor | None, camera: torch.Tensor | None, imu: torch.Tensor | None
+    ) -> tuple[int, int, torch.Tensor]:
         """Batch size, window length W and a reference tensor (device/dtype) from the inputs."""
         cfg = self.cfg
         needed = {"radar": (cfg.use_radar, radar, 1), "camera": (cfg.use_camera, camera, 1), "imu": (cfg.use_imu, imu, 0)}

@@ -27,12 +27,9 @@ import torch.nn.functional as F
 from torch import nn
 
 from network.config import ModelConfig
-from network.kabsch import pixel_to_metres, weighted_kabsch_2d
+from network.kabsch import pixel_to_metres, safe_atan2, weighted_kabsch_2d
 from network.keypoints import sample_at, softmax_match, spatial_softmax_keypoints
 from network.shapes import check_shape
-
-_R2_EPS = 1e-12  # [m^2] below this Δθ is defined as 0
-
 
 class _DoubleConv(nn.Sequential):
     """Two 3x3 conv + LeakyReLU (no normalisation: radar power is kept absolute)."""
@@ -99,14 +96,6 @@ def descriptor_map(pyramid: list[torch.Tensor], size_px: int) -> torch.Tensor:
         else:
             resized.append(fmap)
     return F.normalize(torch.cat(resized, dim=1), dim=1)
-
-
-def safe_atan2(y: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-    """``atan2(y, x)``, 0 where ``x^2 + y^2 < eps``, with finite gradients everywhere."""
-    tiny = x * x + y * y < _R2_EPS
-    x_safe = torch.where(tiny, torch.ones_like(x), x)
-    y_safe = torch.where(tiny, torch.zeros_like(y), y)
-    return torch.where(tiny, torch.zeros_like(x), torch.atan2(y_safe, x_safe))
 
 
 @dataclass

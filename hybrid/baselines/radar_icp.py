@@ -51,9 +51,11 @@ class IcpConfig:
     def __post_init__(self) -> None:
         if self.k_strongest < 1 or not 0 <= self.min_power <= 255 or self.voxel_m <= 0:
             raise ValueError(f"IcpConfig: need k_strongest >= 1, min_power in [0, 255], "
-                             f"voxel_m > 0; got {self.k_strongest}, {self.min_power}, {self.voxel_m}")
+                             f"voxel_m > 0; got {self.k_strongest}, {self.min_power}, "
+                             f"{self.voxel_m}")
         if not self.gates_m or any(g <= 0 for g in self.gates_m):
-            raise ValueError(f"IcpConfig.gates_m must be positive distances [m], got {self.gates_m}")
+            raise ValueError(f"IcpConfig.gates_m must be positive distances [m], got "
+                             f"{self.gates_m}")
 
 
 @dataclass(frozen=True, eq=False)

@@ -74,15 +74,17 @@ def predict_sequence(model: torch.nn.Module, sequence: BoreasSequence | str,
     model.eval()
     poses, covs, flags = [], [], []
     masks: dict[str, list[np.ndarray]] = {}
-    chunks = [(s, min(chunk, e - s)) for a, e in _runs(frames) for s in range(a, e, chunk)]
+    runs = _runs(frames)
+    run_starts = {a for a, _ in runs}
+    chunks = [(s, min(chunk, e - s)) for a, e in runs for s in range(a, e, chunk)]
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=len(frames), desc=f"network {ds.sequences[0].name}", unit="frame")
-    state, last_end = None, None
+    state = None
     for start, n in chunks:
-        if last_end != start:  # a new run: reset the temporal state
+        if start in run_starts:  # a new run (after a gap): reset the temporal state
             state = None
         batch = _to_device(ds.load_window(0, start, n), device)
         out = model(batch["radar"], batch["camera"], batch["imu"],
@@ -94,7 +96,6 @@ def predict_sequence(model: torch.nn.Module, sequence: BoreasSequence | str,
         flags.append(out.flags[0].cpu().numpy())
         for name, m in out.masks.items():
             masks.setdefault(name, []).append(m[0].float().cpu().numpy())
-        last_end = start + n
         if bar is not None:
             bar.update(n)
     if bar is not None:

@@ -33,7 +33,7 @@ from hybrid.sim.world import (
     GROUND_MARKING,
     GROUND_SIDEWALK,
     World,
-    _FACADE_TEX_M,
+    FACADE_TEX_M,
     box_corners_xy,
 )
 from hybrid.sim.config import sensor_rng
@@ -76,7 +76,8 @@ class CameraSimulator:
                                   f"positive focal lengths [px], got shape {K.shape}")
         T = np.asarray(T_applanix_camera, dtype=float)
         if T.shape != (4, 4):
-            raise SimulationError(f"CameraSimulator: T_applanix_camera must be (4, 4), got {T.shape}")
+            raise SimulationError(f"CameraSimulator: T_applanix_camera must be (4, 4), got "
+                                  f"{T.shape}")
         self.world, self.cfg, self.weather, self.K = world, cfg, weather, K
         self.T_applanix_camera = T
         self.T_camera_applanix = inverse(T)
@@ -92,7 +93,7 @@ class CameraSimulator:
             tile.shape[0]:2 * tile.shape[0], tile.shape[1]:2 * tile.shape[1]].copy()
         tex = world.facade_textures
         self._facade_tex = np.concatenate([tex, tex], axis=2)  # two tiles wide: 40 m of wall
-        self._tex_px_per_m = tex.shape[1] / _FACADE_TEX_M[0]
+        self._tex_px_per_m = tex.shape[1] / FACADE_TEX_M[0]
         self._lens = self._lens_mask()
         self._headlight_cone = self._headlight()
         self._glare_img = self._glare_image()
@@ -370,15 +371,16 @@ class CameraSimulator:
             centre = np.array([xy[0], xy[1], z0 + w.trunk_h[i] + 0.8 * cr])
             view = centre[:2] - cam_w[:2]
             side = np.array([-view[1], view[0], 0.0]) / max(np.linalg.norm(view), 1e-6)
-            circle_w = centre + cr * (np.cos(ang)[:, None] * side + np.sin(ang)[:, None] * np.array([0, 0, 0.85]))
+            up = np.array([0.0, 0.0, 0.85])  # canopies are a little flattened
+            circle_w = centre + cr * (np.cos(ang)[:, None] * side + np.sin(ang)[:, None] * up)
             canopy = self._to_cam(circle_w)
             rgb = w.tree_rgb[i] / 255.0
             items.append((dist[i], [(trunk, _TRUNK_RGB, 1.0), (canopy, rgb, 1.0)]))
         cxy, cyaw, clwh, cz0, crgb = w.cars_at(t_us)
         ok, dist = near(cxy, 5.0)
         for i in np.nonzero(ok)[0]:
-            items.append((dist[i], self._car_faces(cxy[i], cyaw[i], clwh[i], cz0[i], crgb[i] / 255.0,
-                                                   sun)))
+            faces = self._car_faces(cxy[i], cyaw[i], clwh[i], cz0[i], crgb[i] / 255.0, sun)
+            items.append((dist[i], faces))
         for _, polys in sorted(items, key=lambda it: -it[0]):
             for poly_c, rgb, s_val in polys:
                 self._fill(canvas, depth, shade, poly_c, rgb, s_val)
@@ -424,7 +426,8 @@ class CameraSimulator:
         if wx.headlight <= 0:
             return None
         rays = self._rays
-        off_deg = np.degrees(np.arccos(np.clip(rays[..., 2] / np.linalg.norm(rays, axis=-1), -1, 1)))
+        cos_off = np.clip(rays[..., 2] / np.linalg.norm(rays, axis=-1), -1.0, 1.0)
+        off_deg = np.degrees(np.arccos(cos_off))
         tilt = np.clip(rays[..., 1] * 3.0 + 0.6, 0.2, 1.0)  # the lamps point slightly down
         cone = wx.headlight * np.exp(-0.5 * (off_deg / wx.headlight_cone_deg) ** 2) * tilt
         return cone.astype(np.float32)
@@ -458,7 +461,8 @@ class CameraSimulator:
             lit = self._headlight_cone * np.minimum((10.0 / np.maximum(z, 1.0)) ** 2, 2.0)
             img = img + rgb * lit[..., None]
         # fog (Koschmieder, J e^(-beta z) + A (1 - e^(-beta z))) then the contrast veil
-        # (c I + (1 - c) A), folded into one blend towards the veil A: I' = A + (I - A) c e^(-beta z)
+        # (c I + (1 - c) A), folded into one blend towards the veil A:
+        # I' = A + (I - A) c e^(-beta z)
         if wx.fog_beta_per_m > 0 or wx.contrast < 1.0:
             keep = np.float32(wx.contrast)
             if wx.fog_beta_per_m > 0:
@@ -509,7 +513,9 @@ class CameraSimulator:
         u, v = np.meshgrid(np.arange(W, dtype=np.float32), np.arange(H, dtype=np.float32))
         cx, cy = wx.glare_xy[0] * W, wx.glare_xy[1] * H
         r2 = ((u - cx) ** 2 + (v - cy) ** 2) / (W * W)
-        bloom = wx.glare * (2.5 * np.exp(-r2 / (2 * 0.05 ** 2)) + 0.6 * np.exp(-r2 / (2 * 0.2 ** 2)))
+        core = 2.5 * np.exp(-r2 / (2 * 0.05 ** 2))
+        halo = 0.6 * np.exp(-r2 / (2 * 0.2 ** 2))  # veiling glare
+        bloom = wx.glare * (core + halo)
         out = bloom[..., None] * np.array([1.0, 0.95, 0.8], np.float32)
         # flare ghosts mirrored through the image centre
         for k, (frac, rad, gain) in enumerate(((-0.5, 0.04, 0.35), (-1.0, 0.08, 0.25),
@@ -534,19 +540,43 @@ class CameraSimulator:
         if wx.particle_streak_px > 0:  # rain: motion-blurred streaks, nearly vertical
             length = wx.particle_streak_px * s * rng.uniform(0.5, 1.5, n)
             ang = np.deg2rad(rng.normal(95.0, 6.0, n))
-            x1 = x + length * np.cos(ang)
-            y1 = y + length * np.sin(ang)
-            for k in range(n):
-                cv2.line(layer, (int(x[k] * 16), int(y[k] * 16)), (int(x1[k] * 16), int(y1[k] * 16)),
-                         float(alpha[k] * 0.6), 1, cv2.LINE_AA, 4)
-        else:  # snow: round flakes
-            for k in range(n):
-                cv2.circle(layer, (int(x[k] * 16), int(y[k] * 16)), max(int(size[k] * 16), 8),
+            # splat each streak as samples every ~0.7 px along it (vectorised line drawing)
+            steps = max(int(np.ceil(length.max() / 0.7)), 2) if n else 2
+            f = np.linspace(0.0, 1.0, steps)[None, :]
+            xs = x[:, None] + f * (length * np.cos(ang))[:, None]
+            ys = y[:, None] + f * (length * np.sin(ang))[:, None]
+            w = np.broadcast_to((alpha * 0.6 * 0.7 * 1.8)[:, None], xs.shape)
+            self._splat(layer, xs.ravel(), ys.ravel(), w.ravel())
+            layer = cv2.GaussianBlur(layer, (0, 0), 0.5 * s)
+        else:  # snow: round flakes; the few big near ones as discs, the rest as blurred points
+            big = size > 1.6 * s
+            for k in np.nonzero(big)[0]:
+                cv2.circle(layer, (int(x[k] * 16), int(y[k] * 16)), int(size[k] * 16),
                            float(alpha[k]), -1, cv2.LINE_AA, 4)
+            small = ~big
+            # a point blurred with sigma 0.7 px peaks at 1 / (2 pi 0.49) ~ 0.32: scale to alpha
+            self._splat(layer, x[small], y[small], alpha[small] * 3.1 * size[small] / s)
             layer = cv2.GaussianBlur(layer, (0, 0), 0.7 * s)
         layer = np.clip(layer, 0, 1)[..., None]
         colour = np.array(wx.particle_rgb, np.float32) * max(wx.light, 0.25)
         return img * (1 - layer) + colour * layer
+
+
+    @staticmethod
+    def _splat(layer: np.ndarray, x: np.ndarray, y: np.ndarray, w: np.ndarray) -> None:
+        """Add weights ``w`` at sub-pixel points ``(x, y)`` of ``layer`` (bilinear)."""
+        H, W = layer.shape
+        x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
+        fx, fy = (x - x0).astype(np.float32), (y - y0).astype(np.float32)
+        idx, wts = [], []
+        for dx, dy, wt in ((0, 0, (1 - fx) * (1 - fy)), (1, 0, fx * (1 - fy)),
+                           (0, 1, (1 - fx) * fy), (1, 1, fx * fy)):
+            xi, yi = x0 + dx, y0 + dy
+            ok = (xi >= 0) & (xi < W) & (yi >= 0) & (yi < H)
+            idx.append(yi[ok] * W + xi[ok])
+            wts.append((w * wt)[ok])
+        acc = np.bincount(np.concatenate(idx), np.concatenate(wts), minlength=H * W)
+        layer += acc.reshape(H, W).astype(np.float32)
 
 
 # --- evaluation helpers (tests, benchmarks) ------------------------------------------------------

@@ -175,9 +175,10 @@ class RadarSimulator:
         mxy, myaw, _ = self.world.moving_cars(t_az)
         if mxy.shape[1]:
             near = np.linalg.norm(mxy[A // 2] - centre, axis=1) < reach + 60.0
-            mp0, me = _box_edges(mxy[:, near], myaw[:, near],
-                                 np.broadcast_to(self.world.mov_lwh[near], mxy[:, near].shape[:2] + (3,)))
-            r_mov, cos_mov = _ray_segments(origin, dirs, mp0.reshape(A, -1, 2), me.reshape(A, -1, 2))
+            lwh = np.broadcast_to(self.world.mov_lwh[near], mxy[:, near].shape[:2] + (3,))
+            mp0, me = _box_edges(mxy[:, near], myaw[:, near], lwh)
+            r_mov, cos_mov = _ray_segments(origin, dirs, mp0.reshape(A, -1, 2),
+                                           me.reshape(A, -1, 2))
             r_seg = np.concatenate([r_seg, r_mov], axis=1)
             cos_seg = np.concatenate([cos_seg, cos_mov], axis=1)
             db_seg = np.concatenate([db_seg, np.full(r_mov.shape, _CAR_DB)], axis=1)

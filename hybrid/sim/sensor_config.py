@@ -50,7 +50,8 @@ class WorldConfig:
                         facade_segment_m=self.facade_segment_m, pole_spacing_m=self.pole_spacing_m,
                         texture_px=self.texture_px, texture_res_m=self.texture_res_m)
         if not 0.0 <= self.building_prob <= 1.0:
-            raise ValueError(f"WorldConfig.building_prob must be in [0, 1], got {self.building_prob}")
+            raise ValueError(f"WorldConfig.building_prob must be in [0, 1], got "
+                             f"{self.building_prob}")
         for name in ("block_length_m", "gap_length_m", "setback_m", "building_height_m",
                      "building_depth_m", "moving_speed_mps"):
             lo, hi = getattr(self, name)
@@ -115,4 +116,5 @@ class CameraSimConfig:
 
     def __post_init__(self) -> None:
         _check_positive("CameraSimConfig", width=self.width, height=self.height, hz=self.hz,
-                        exposure_s=self.exposure_s, max_depth_m=self.max_depth_m, near_m=self.near_m)
+                        exposure_s=self.exposure_s, max_depth_m=self.max_depth_m,
+                        near_m=self.near_m)

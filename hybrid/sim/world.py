@@ -33,8 +33,8 @@ _SIDEWALK_M = 2.5
 _PARKING_M = 2.5  # parking strip right of the driven lane
 _MARKING_W_M = 0.15
 _DASH_M, _DASH_PERIOD_M = 3.0, 9.0
-_FACADE_TEX_HW = (256, 256)  # texture size [px] covering _FACADE_TEX_M
-_FACADE_TEX_M = (20.0, 20.0)  # height, width covered by one facade texture [m]
+_FACADE_TEX_HW = (256, 256)  # texture size [px] covering FACADE_TEX_M
+FACADE_TEX_M = (20.0, 20.0)  # height, width of wall covered by one facade texture [m]
 _N_FACADE_TEX = 10
 
 
@@ -71,7 +71,7 @@ def _periodic_noise(rng: np.random.Generator, size: int, sigmas_px: tuple[float,
 def _facade_texture(rng: np.random.Generator) -> np.ndarray:
     """One facade texture (H, W, 3) uint8 RGB: wall colour, noise, a grid of windows."""
     h, w = _FACADE_TEX_HW
-    px_per_m = h / _FACADE_TEX_M[0]
+    px_per_m = h / FACADE_TEX_M[0]
     base = np.array(rng.choice([(150, 80, 60), (170, 160, 140), (120, 120, 125), (200, 190, 170),
                                 (90, 100, 110), (160, 120, 90)]), float)
     base = base * rng.uniform(0.8, 1.15)
@@ -85,7 +85,8 @@ def _facade_texture(rng: np.random.Generator) -> np.ndarray:
     xx = (np.arange(w) / px_per_m)[None, :]
     in_win = ((np.mod(yy - 1.0, floor_m) < win_h) & (yy > 1.0)
               & (np.mod(xx, bay_m) < win_w))
-    glass_img = glass[None, None, :] * (1.0 + 0.25 * noise[..., None]) + 40.0 * (yy / 20.0)[..., None]
+    sky_reflection = 40.0 * (yy / 20.0)[..., None]
+    glass_img = glass[None, None, :] * (1.0 + 0.25 * noise[..., None]) + sky_reflection
     tex = np.where(in_win[..., None], glass_img, tex)
     return np.clip(tex, 0, 255).astype(np.uint8)
 
@@ -175,7 +176,8 @@ class World:
 
         Each drives the opposite lane against the route direction, wrapping around the route:
         ``s(t) = (s0 - v t) mod L`` (``v`` is the rate along the driven path, so on curves the
-        lane's own speed differs by ``d * curvature``). Returns ``xy (T, K, 2)``, ``yaw_rad (T, K)``, road ``z0 (T, K)``.
+        lane's own speed differs by ``d * curvature``). Returns ``xy (T, K, 2)``,
+        ``yaw_rad (T, K)`` and road ``z0 (T, K)``.
         """
         t_s = np.asarray(t_us, dtype=np.int64).astype(np.float64) * 1e-6
         length = self.route_length_m
@@ -185,18 +187,14 @@ class World:
         yaw = np.arctan2(-direction[..., 1], -direction[..., 0])
         return xy, yaw, z
 
-    def cars_at(self, t_us: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def cars_at(self, t_us: int
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Parked and moving cars at one stamp: ``xy (C, 2)``, ``yaw (C,)``, ``lwh (C, 3)``,
         ``z0 (C,)``, ``rgb (C, 3)``."""
         mxy, myaw, mz = self.moving_cars(np.array([t_us]))
         return (np.concatenate([self.car_xy, mxy[0]]), np.concatenate([self.car_yaw, myaw[0]]),
                 np.concatenate([self.car_lwh, self.mov_lwh]), np.concatenate([self.car_z0, mz[0]]),
                 np.concatenate([self.car_rgb, self.mov_rgb]))
-
-    def ground_z(self, xy: np.ndarray) -> np.ndarray:
-        """Road altitude of the nearest route sample for points ``xy (..., 2)`` [m]."""
-        _, idx = cKDTree(self.route_xy).query(np.asarray(xy, float).reshape(-1, 2))
-        return self.route_z[idx].reshape(np.shape(xy)[:-1])
 
     # --- construction --------------------------------------------------------------------
     @classmethod
@@ -327,7 +325,7 @@ class _Builder:
                         texs.append(tex)
                         u0s.append(u)
                         refls.append(refl)
-                        u = (u + float(np.linalg.norm(b - a))) % _FACADE_TEX_M[1]
+                        u = (u + float(np.linalg.norm(b - a))) % FACADE_TEX_M[1]
                 s += block + float(rng.uniform(*cfg.gap_length_m))
         return dict(fac_p0=np.array(p0s).reshape(-1, 2), fac_p1=np.array(p1s).reshape(-1, 2),
                     fac_z0=np.array(z0s), fac_height=np.array(hs),
@@ -461,4 +459,5 @@ class _Builder:
 def _car_colours(rng: np.random.Generator, n: int) -> np.ndarray:
     palette = np.array([(200, 200, 205), (30, 30, 35), (150, 20, 25), (40, 60, 120),
                         (120, 125, 130), (230, 230, 225), (60, 90, 60)], float)
-    return (palette[rng.integers(len(palette), size=n)] * rng.uniform(0.85, 1.1, (n, 1))).reshape(-1, 3)
+    rgb = palette[rng.integers(len(palette), size=n)] * rng.uniform(0.85, 1.1, (n, 1))
+    return rgb.reshape(-1, 3)

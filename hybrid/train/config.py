@@ -32,6 +32,7 @@ class TrainConfig:
     threads: int = 0  # torch CPU threads; 0 = torch default
     device: str = "auto"
     val_chunk: int = 16  # frames per forward pass when running a validation sequence
+    val_max_sequences: int = 0  # validate on the first N sequences of val/ (0 = all)
     log_every: int = 10
 
     def __post_init__(self) -> None:
@@ -40,6 +41,7 @@ class TrainConfig:
         for name in ("batch_size", "epochs", "val_chunk", "log_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"train.{name} must be >= 1, got {getattr(self, name)}")
-        for name in ("nll_warmup_epochs", "max_windows_per_epoch", "num_workers", "threads"):
+        for name in ("nll_warmup_epochs", "max_windows_per_epoch", "num_workers", "threads",
+                     "val_max_sequences"):
             if getattr(self, name) < 0:
                 raise ValueError(f"train.{name} must be >= 0, got {getattr(self, name)}")

@@ -150,6 +150,8 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
            device: torch.device) -> TrainResult:
     tc = cfg.train
     train_paths, val_paths = _split_dirs(data_dir)
+    if tc.val_max_sequences:
+        val_paths = val_paths[: tc.val_max_sequences]
     ds = FrameWindowDataset(train_paths, cfg.data)
     if len(ds) == 0:
         raise DataError(f"{data_dir / 'train'}: no training windows of {cfg.data.window} frames")

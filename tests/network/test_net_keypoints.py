@@ -6,8 +6,8 @@ import torch
 import torch.nn.functional as F
 
 from network.keypoints import pixel_grid, sample_at, softmax_match, spatial_softmax_keypoints
-from network.kabsch import pixel_to_metres, weighted_kabsch_2d
-from network.radar_encoder import RadarEncoder, safe_atan2
+from network.kabsch import pixel_to_metres, safe_atan2, weighted_kabsch_2d
+from network.radar_encoder import RadarEncoder
 
 
 def test_keypoint_lands_on_a_sharp_detector_peak():
@@ -116,3 +116,12 @@ def test_gradcheck_spatial_softmax_keypoints():
 def test_matcher_rejects_mismatched_descriptor_channels():
     with pytest.raises(ValueError, match=r"desc_map_tgt: expected shape \(B, C, h, w\) = \(1, 8, \*, \*\), got"):
         softmax_match(torch.zeros(1, 3, 8), torch.zeros(1, 4, 5, 5), 1, 0.01, 0)
+
+
+def test_gradcheck_chunked_matcher_and_sampling():
+    g = torch.Generator().manual_seed(7)
+    desc = torch.randn(1, 3, 4, generator=g, dtype=torch.float64, requires_grad=True)
+    desc_map = torch.randn(1, 4, 3, 3, generator=g, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda d, m: softmax_match(d, m, 2, 0.5, 2), (desc, desc_map))
+    uv = torch.tensor([[[1.3, 2.6], [4.2, 0.7]]], dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda p, m: sample_at(m, p, 6), (uv, desc_map))

@@ -118,6 +118,25 @@ def test_camera_blackout_is_finite_and_ignores_the_image(tiny_cfg, make_inputs):
     assert all(torch.isfinite(p.grad).all() for p in net.parameters() if p.grad is not None)
 
 
+def test_radar_blackout_gives_finite_gradients(tiny_cfg, make_inputs):
+    cfg = tiny_cfg()
+    net = RaciNet(cfg)
+    inputs = make_inputs(cfg, batch=1, frames=2)
+    inputs["radar_valid"][:] = False
+    out = net(**inputs)
+    assert out.flags[0, :, 1].tolist() == [0.0, 0.0]
+    (out.pose.sum() + out.radar_pose_aux.square().sum()).backward()
+    assert all(torch.isfinite(p.grad).all() for p in net.parameters() if p.grad is not None)
+
+
+def test_degenerate_kabsch_input_has_finite_gradient():
+    from network.kabsch import weighted_kabsch_2d
+
+    pts = torch.zeros(1, 4, 2, requires_grad=True)
+    weighted_kabsch_2d(pts, pts, torch.ones(1, 4)).sum().backward()
+    assert torch.isfinite(pts.grad).all()
+
+
 def test_zeros_missing_camera_is_not_learned(tiny_cfg):
     net = RaciNet(tiny_cfg(missing_camera="zeros"))
     assert not net.missing_camera.requires_grad and torch.count_nonzero(net.missing_camera) == 0

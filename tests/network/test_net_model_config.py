@@ -70,3 +70,8 @@ def test_log_var_range_must_be_ordered():
 def test_bad_value_through_the_loader_is_a_config_error():
     with pytest.raises(ConfigError, match="radar_res_m must be > 0 m/px, got 0.0"):
         build_dataclass(ModelConfig, {"radar_res_m": 0.0}, "model")
+
+
+def test_dataclass_defaults_are_the_default_yaml_model_section():
+    raw = read_yaml(CONFIGS / "default.yaml")["model"]
+    assert build_dataclass(ModelConfig, raw, "model") == ModelConfig()
