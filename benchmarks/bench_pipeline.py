@@ -7,11 +7,13 @@ frame, end-to-end frames/s and the real-time factor against the 4 Hz radar, and 
 File reading (PNG decode) is timed separately: a live system gets decoded messages.
 
     OMP_NUM_THREADS=1 python benchmarks/bench_pipeline.py [--sequence DIR] [--checkpoint PT]
-        [--config configs/default.yaml] [--frames 40] [--device cpu] [--threads 1]
+        [--config configs/default.yaml] [--frames 40] [--device cpu] [--threads 1] [--agreement]
 
 Without ``--sequence`` a procedural drive is simulated (config's ``sim`` section) into a temp
 folder; without ``--checkpoint`` an untrained, seeded network of the config's size is used
-(latency does not depend on the weights; the output says so).
+(latency does not depend on the weights; the output says so). ``--agreement`` also runs the
+offline path (``predict_sequence`` + ``smooth(mode="incremental")``) on the same frames and prints
+the largest pose difference to the streamed trajectory.
 """
 from __future__ import annotations
 
@@ -53,6 +55,32 @@ def _simulate(cfg, length_m: float, out: Path) -> Path:
     return path
 
 
+def _offline(seq: BoreasSequence, model, cfg, device: str):
+    """The offline reference of ``run-sequence --mode incremental`` and its start pose."""
+    from hybrid.geometry import inverse
+    from hybrid.pipeline.inference import predict_sequence
+    from hybrid.pipeline.smoothing import smooth
+    from hybrid.pipeline.sources import RelativePoses
+
+    pred = predict_sequence(model, seq, cfg.data, device, chunk=cfg.train.val_chunk)
+    rel = RelativePoses(frames=pred.frames, pose=pred.pose, cov=pred.cov, masks=pred.masks,
+                        flags=pred.flags)
+    ref = smooth(seq, rel, cfg.data, cfg.graph, "incremental")
+    return ref, ref.ground_truth.T_world_sensor[0] @ inverse(seq.calib.T_applanix_radar)
+
+
+def _print_agreement(res, ref) -> None:
+    from hybrid.geometry import so3_log
+
+    if not np.array_equal(res.t_us, ref.t_us):
+        print(f"agreement: state stamps differ ({len(res.t_us)} streamed vs {len(ref.t_us)} offline)")
+        return
+    dp = np.linalg.norm(res.T_w_b[:, :3, 3] - ref.T_w_b[:, :3, 3], axis=1).max()
+    dr = max(np.linalg.norm(so3_log(a[:3, :3].T @ b[:3, :3])) for a, b in zip(res.T_w_b, ref.T_w_b))
+    print(f"agreement with predict_sequence + smooth(incremental) over {len(res.t_us)} states: "
+          f"max |dp| {dp:.2e} m, max |dR| {dr:.2e} rad")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sequence", type=Path, default=None)
@@ -63,6 +91,8 @@ def main() -> None:
     ap.add_argument("--length-m", type=float, default=80.0, help="length of the simulated drive")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    ap.add_argument("--agreement", action="store_true",
+                    help="compare with the offline incremental pipeline (implies --frames 0)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
@@ -92,6 +122,8 @@ def main() -> None:
           f"{cfg.graph.compute_covariances}")
 
     # Messages in time order; stop after the radar scan that ends frame --frames.
+    if args.agreement:
+        args.frames = 0
     imu = seq.imu_body()
     r_us = seq.radar_stamps_us
     n_scans = len(r_us) if args.frames <= 0 else min(len(r_us), args.frames + 1)
@@ -101,7 +133,10 @@ def main() -> None:
     msgs += [(int(t), 2, "camera", k) for k, t in enumerate(seq.camera_stamps_us) if t <= t_end]
     msgs.sort()
 
-    est = Estimator(None, seq.calib, model=model, config=cfg, device=args.device)
+    ref, T_w_b0 = None, None
+    if args.agreement:
+        ref, T_w_b0 = _offline(seq, model, cfg, args.device)
+    est = Estimator(None, seq.calib, T_w_b0, model=model, config=cfg, device=args.device)
     push_s = {"imu": [], "radar": [], "camera": []}
     frame_push_s: list[float] = []
     read_s = 0.0
@@ -151,6 +186,8 @@ def main() -> None:
     print(f"peak RSS: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB; "
           f"buffers at the end: {est.buffer_sizes}")
     print("(timings on a shared machine are indicative only)")
+    if ref is not None:
+        _print_agreement(est.result(), ref.smoothed_result)
     if tmp is not None:
         tmp.cleanup()
 

@@ -33,7 +33,9 @@ Degraded input (a warning on the ``hybrid`` logger, never a crash):
   (``add_state(t, None, imu)``) and the network's temporal state is reset, as
   ``predict_sequence`` does after a gap;
 * an IMU gap inside a frame: the network sees the linearly interpolated IMU (as
-  ``resample_imu`` gives it), the graph replaces the IMU factor by its gap bridge.
+  ``resample_imu`` gives it), the graph replaces the IMU factor by its gap bridge;
+* radar and IMU both missing over an interval: the graph restarts at the next frame from the
+  latest estimate moved at constant velocity (``result()`` covers the new segment).
 
 Differences from the offline path (documented, tested): the offline reader merges the camera
 flags of two neighbouring frames at a shared radar stamp inside a chunk, the estimator uses each
@@ -587,8 +589,9 @@ class Estimator:
             imu_gap = self._imu_gap(samples, iv.t0_us, iv.t1_us)
             self._warn_imu_gap(imu_gap, iv.t0_us, iv.t1_us)
             fixes = self._gnss_for(iv.t0_us, iv.t1_us, first=False)
-            return [self._add(iv.t1_us, None, samples, fixes, None, None, False, False,
-                              not imu_gap, 0.0)]
+            if imu_gap:
+                return self._restart(iv)
+            return [self._add(iv.t1_us, None, samples, fixes, None, None, False, False, True, 0.0)]
         if imu.t_us[0] > iv.t0_us:
             log.warning("radar frame [%d, %d] us starts before the first IMU sample (t=%d us): "
                         "dropped", iv.t0_us, iv.t1_us, int(imu.t_us[0]))
@@ -610,6 +613,21 @@ class Estimator:
         out.append(self._add(iv.t1_us, meas, samples, fixes, pose, cov, True, cam_ok, not imu_gap,
                              net_s))
         return out
+
+    def _restart(self, iv: _Interval) -> list[PoseEstimate]:
+        """Radar and IMU both missing over ``iv``: nothing constrains the motion there, so the
+        graph restarts at the next frame from the latest estimate moved at constant velocity
+        (``result()`` then covers the new segment only)."""
+        last = self._latest
+        T = last.T_w_b.copy()
+        if np.all(np.isfinite(last.vel_w)):
+            T[:3, 3] += last.vel_w * (iv.t1_us - last.t_us) / _US_PER_S
+        log.warning("radar gap and IMU gap over [%d, %d] us: no measurement of the motion; the "
+                    "graph restarts at the next frame from the latest estimate (constant velocity)",
+                    iv.t0_us, iv.t1_us)
+        self.T_w_b0 = T
+        self._smoother = None
+        return []
 
     def _start(self, t_us: int, first: RelativePoseMeasurement) -> PoseEstimate:
         if self.options.initial_vel_w is not None:

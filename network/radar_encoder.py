@@ -17,6 +17,9 @@ Per estimation frame k (scans k and k+1 of the window):
    learned 1x1 projection of the descriptors to ``radar_desc_proj_channels`` channels (the raw
    248-channel difference would make the FC ``N * 251`` wide). The ``N`` rows are flattened and
    one FC gives the radar feature.
+
+The rows do not contain the match weights, so the score decoder (and the similarity term) learn
+only through the auxiliary SVD pose loss (``losses.raci_loss(radar_aux_weight > 0)``).
 """
 from __future__ import annotations
 
@@ -30,6 +33,7 @@ from network.config import ModelConfig
 from network.kabsch import pixel_to_metres, safe_atan2, weighted_kabsch_2d
 from network.keypoints import sample_at, softmax_match, spatial_softmax_keypoints
 from network.shapes import check_shape
+
 
 class _DoubleConv(nn.Sequential):
     """Two 3x3 conv + LeakyReLU (no normalisation: radar power is kept absolute)."""

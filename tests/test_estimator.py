@@ -408,3 +408,32 @@ def test_import_hybrid_is_light_and_exports_estimator():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "Estimator"
+
+
+def test_radar_and_imu_both_missing_restarts_graph(clean_seq, loaded, caplog):
+    """Scan 10 dropped and no IMU between scans 9 and 11: nothing measures that interval, so the
+    graph restarts at scan 11 from the latest estimate at constant velocity; poses stay finite."""
+    model, cfg = loaded
+    seq = BoreasSequence(clean_seq, cfg.data)
+    r = seq.radar_stamps_us
+    t9, t11 = int(r[9]), int(r[11])
+    keep = [m for m in messages(seq) if not (m[1] == "radar" and m[2] == 10)
+            and not (m[1] == "imu" and t9 + 10_000 < m[0] < t11 - 10_000)]
+    est = Estimator(None, seq.calib, model=model, config=cfg)
+    out = []
+    with caplog.at_level(logging.WARNING, logger="hybrid"):
+        for msg in keep:
+            out += push(est, seq, msg)
+        out += est.flush()
+    assert n_warnings(caplog, "graph restarts") == 1
+    stamps = [o.t_us for o in out]
+    assert t9 in stamps and stamps.count(t11) == 1  # t11 is the new segment's first state
+    restart = out[stamps.index(t11)]
+    assert restart.initial and len(out) == len(r) - 1
+    assert all(np.all(np.isfinite(o.T_w_b)) for o in out)
+    res = est.result()
+    assert res.t_us[0] == t11 and res.t_us[-1] == int(r[-1])
+    # the restart pose is the pose at t9 moved by the velocity at t9 over the gap
+    before = out[stamps.index(t9)]
+    expect = before.T_w_b[:3, 3] + before.vel_w * (t11 - t9) * 1e-6
+    np.testing.assert_allclose(restart.T_w_b[:3, 3], expect, atol=1e-6)

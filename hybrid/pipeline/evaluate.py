@@ -1,8 +1,9 @@
 """``hybrid evaluate``: the paper's tables over many sequences, models and trajectories.
 
 Models are checkpoints (RaCI-Net variants: two-stage, soft fusion, ablations) or classical
-baselines named ``baseline:radar-icp`` (strongest returns + point-to-point ICP, no learning,
-with fixed covariances) — all go through the same open-loop / smoothed / smoothed+GNSS path.
+baselines: ``baseline:radar-icp`` (strongest returns + point-to-point ICP, no learning, with
+fixed covariances; through the same open-loop / smoothed / smoothed+GNSS path) and
+``baseline:imu`` (IMU-only dead reckoning from the true initial state; open loop only).
 
 Aggregation follows the paper / pyboreas: the KITTI errors are averaged over the segments of a
 sequence, then over sequences (per segment length, per weather, and overall).
@@ -82,8 +83,9 @@ class _Model:
         self.spec = spec
         if spec.startswith(BASELINE_PREFIX):
             kind = spec[len(BASELINE_PREFIX):]
-            if kind != "radar-icp":
-                raise DataError(f"unknown baseline {spec!r}; known: baseline:radar-icp")
+            if kind not in ("radar-icp", "imu"):
+                raise DataError(f"unknown baseline {spec!r}; known: baseline:radar-icp, "
+                                "baseline:imu")
             self.name, self.model = kind, None
             self.cfg = load_config(config_path, overrides)
         else:
@@ -105,6 +107,8 @@ def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str =
                       ) -> dict[str, Any]:
     """Metrics of one model on one sequence for each trajectory kind."""
     seq = BoreasSequence(seq_path, model.cfg.data)
+    if model.name == "imu":
+        return _evaluate_imu_only(seq, model.cfg)
     rel = model.relative_poses(seq)
     runs = {"smoothed": smooth(seq, rel, model.cfg.data, model.cfg.graph, mode)}
     if use_gnss:
@@ -121,6 +125,20 @@ def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str =
         m.update(coverage(run.smoothed_result, gt_body))
         out[name] = m
     return out
+
+
+def _evaluate_imu_only(seq: BoreasSequence, cfg: Config) -> dict[str, Any]:
+    """IMU dead reckoning: an open-loop trajectory only (nothing to smooth it with)."""
+    from hybrid.baselines.imu_dead_reckoning import imu_dead_reckoning
+    from hybrid.data.frames import build_frames
+    from hybrid.pipeline.inference import ground_truth_trajectory
+
+    frames = build_frames(seq, cfg.data)
+    stamps = np.unique([f.t0_us for f in frames] + [f.t1_us for f in frames]).astype(np.int64)
+    gt = ground_truth_trajectory(seq, stamps, "radar")
+    est = imu_dead_reckoning(seq, stamps, cfg.graph)
+    return {"sequence": seq.name, "weather": seq.weather, "length_m": gt.path_length_m(),
+            "open_loop": trajectory_metrics(gt, est)}
 
 
 def _mean(vals: list[float | None]) -> float | None:

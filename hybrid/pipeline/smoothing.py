@@ -128,6 +128,8 @@ def smooth(sequence: BoreasSequence, rel: RelativePoses, data_cfg: DataConfig,
     init = initial_state(int(stamps[0]), T_w_b0, meas[0])
     imu, gravity = imu_samples(sequence) if use_imu else (None, GRAVITY_MPS2)
     fixes = gnss_fixes(sequence, gnss) if gnss is not None else []
+    # Fixes before the first / after the last radar state have no state interval to attach to.
+    fixes = [f for f in fixes if stamps[0] <= f.t_us <= stamps[-1]]
     cfg = _graph_config(graph_cfg, sequence, mode, gnss)
     n_gaps = len(stamps) - 1 - len(frames)
     if n_gaps:
