@@ -48,8 +48,8 @@ class DataConfig:
 
     radar_cart_px: int = 256
     radar_cart_res_m: float = 0.5
-    camera_height: int = 128  # = ModelConfig default (CPU scale)
-    camera_width: int = 160
+    camera_height: int = 256  # = ModelConfig default (CPU scale)
+    camera_width: int = 320
     imu_samples: int = 48
     window: int = 4
     stride: int = 1

@@ -41,9 +41,11 @@ def window_starts(frames: Sequence[EstimationFrame], window: int, stride: int) -
     starts: list[int] = []
     run_start = 0
     for i in range(len(frames) + 1):
-        if i == len(frames) or (i > run_start and frames[i].follows_gap):
+        if i == len(frames) or (i > run_start and (frames[i].follows_gap or frames[i].imu_gap)):
             starts.extend(range(run_start, i - window + 1, stride))
-            run_start = i
+            run_start = i + 1 if i < len(frames) and frames[i].imu_gap else i
+        elif frames[i].imu_gap:  # first frame of a run lies in an IMU gap: never train on it
+            run_start = i + 1
     return starts
 
 

@@ -19,8 +19,11 @@ the radar file names). For each frame:
 Gaps (documented behaviour; each kind raises one :class:`GapWarning` per sequence and is logged):
 
 * radar scans more than ``cfg.max_gap_radar_s`` apart: the frame spanning them is dropped;
-* an IMU gap longer than ``cfg.max_gap_imu_s`` overlapping a frame, or a frame outside the IMU
-  span: the frame is dropped;
+* a frame outside the IMU span: dropped;
+* an IMU gap longer than ``cfg.max_gap_imu_s`` overlapping a frame: the frame is kept with
+  ``imu_gap`` set (``imu_resampled`` is interpolated across the gap, ``imu_raw`` has the gap) so
+  that the network still gives a relative pose there and the factor graph bridges the missing
+  preintegration; training windows skip such frames (``FrameWindowDataset``);
 * a frame outside the ground-truth pose span: dropped;
 * a camera gap: the frame is kept with ``camera_valid = (False, False)`` and ``camera_gap``.
 
@@ -67,6 +70,7 @@ class EstimationFrame:
         T_rel_gt: (4, 4) ground-truth ``T_k_k1`` in the ``pose_frame``.
         target: (6,) ``[x, y, z, roll, pitch, yaw]`` of ``T_rel_gt`` [m, rad].
         camera_gap: a camera gap overlaps the frame.
+        imu_gap: an IMU gap overlaps the frame (kept for inference, skipped in training).
         follows_gap: first frame of a run of consecutive frames.
     """
 
@@ -84,6 +88,7 @@ class EstimationFrame:
     T_rel_gt: np.ndarray
     target: np.ndarray
     camera_gap: bool = False
+    imu_gap: bool = False
     follows_gap: bool = False
 
     @property
@@ -173,10 +178,12 @@ def build_frames(seq: BoreasSequence, cfg: DataConfig | None = None) -> list[Est
     # IMU: coverage and gaps.
     imu = seq.imu_body()
     imu_gaps = _gap_intervals(imu.t_us, cfg.max_gap_imu_s)
-    imu_bad = (t0 < imu.t_us[0]) | (t1 > imu.t_us[-1]) | _overlaps(imu_gaps, t0, t1)
+    imu_bad = (t0 < imu.t_us[0]) | (t1 > imu.t_us[-1])
+    imu_gap = _overlaps(imu_gaps, t0, t1)
     if len(imu_gaps):
-        _warn(seq, "IMU", imu_gaps, int((imu_bad & keep).sum()), "overlapping them dropped")
-    elif np.any(imu_bad & keep):
+        _warn(seq, "IMU", imu_gaps, int((imu_gap & keep & ~imu_bad).sum()),
+              "overlapping them flagged imu_gap (the graph bridges them)")
+    if np.any(imu_bad & keep):
         log.warning("%s: %d frame(s) outside the IMU span dropped", seq.name, int((imu_bad & keep).sum()))
     keep &= ~imu_bad
 
@@ -213,6 +220,7 @@ def build_frames(seq: BoreasSequence, cfg: DataConfig | None = None) -> list[Est
             imu_raw=slice_imu(imu, a, b),
             T_rel_gt=T_rel, target=pose_to_vec(T_rel),
             camera_gap=bool(cam_gap[k]),
+            imu_gap=bool(imu_gap[k]),
             follows_gap=not (frames and frames[-1].index == k - 1),
         ))
     return frames

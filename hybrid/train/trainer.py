@@ -189,7 +189,9 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
         if ctx.is_main:
             log.info("resumed from %s after epoch %d", last_path, start_epoch)
 
-    net = DistributedDataParallel(model) if ctx.enabled else model
+    # The covariance head gets no gradient during the MSE warm-up (and the score decoder none
+    # without the auxiliary loss): DDP must be told some parameters may be unused.
+    net = DistributedDataParallel(model, find_unused_parameters=True) if ctx.enabled else model
     aux_weight = tc.aux_radar_weight if (cfg.model.use_radar and
                                          cfg.data.pose_frame.value == "radar") else 0.0
     w_dev = weights.to(device)

@@ -79,13 +79,18 @@ def test_windows_do_not_cross_dropped_frames(tmp_path: Path) -> None:
 
 
 def test_window_starts() -> None:
-    class F:  # only follows_gap matters
-        def __init__(self, gap: bool) -> None:
+    class F:  # only follows_gap / imu_gap matter
+        def __init__(self, gap: bool, imu_gap: bool = False) -> None:
             self.follows_gap = gap
+            self.imu_gap = imu_gap
     frames = [F(g) for g in (True, False, False, False, True, False)]
     assert window_starts(frames, 2, 1) == [0, 1, 2, 4]
     assert window_starts(frames, 3, 2) == [0]
     assert window_starts(frames, 7, 1) == []
+    # a frame in an IMU gap splits the run and is never part of a window
+    frames = [F(True), F(False), F(False, True), F(False), F(False)]
+    assert window_starts(frames, 2, 1) == [0, 3]
+    assert window_starts([F(True, True), F(False), F(False)], 2, 1) == [1]
 
 
 def test_corrupt_radar_and_camera_become_invalid(tmp_path: Path) -> None:

@@ -101,12 +101,18 @@ def test_radar_gap_drops_the_spanning_frame(tmp_path: Path) -> None:
     assert len(lenient) == 6 and lenient[2].dt_s == 0.5
 
 
-def test_imu_gap_drops_overlapping_frames(tmp_path: Path) -> None:
+def test_imu_gap_flags_overlapping_frames(tmp_path: Path) -> None:
     gap = (T0_US + 600_000, T0_US + 700_000)  # inside frame 2 (0.5 s .. 0.75 s)
     seq = BoreasSequence(write_sequence(tmp_path, Synth(n_radar=6, imu_blackout_us=gap)))
-    with pytest.warns(GapWarning, match=r"1 IMU gap\(s\).*1 frame\(s\) overlapping them dropped"):
+    with pytest.warns(GapWarning, match=r"1 IMU gap\(s\).*1 frame\(s\) overlapping them flagged imu_gap"):
         frames = build_frames(seq)
-    assert [f.index for f in frames] == [0, 1, 3, 4]
+    assert [f.index for f in frames] == [0, 1, 2, 3, 4]  # kept for inference
+    assert [f.imu_gap for f in frames] == [False, False, True, False, False]
+    assert np.all(np.isfinite(frames[2].imu_resampled))
+    # training windows never contain the flagged frame
+    from hybrid.data.dataset import window_starts
+
+    assert window_starts(frames, 2, 1) == [0, 3]
 
 
 def test_camera_gap_marks_camera_invalid(tmp_path: Path) -> None:

@@ -33,10 +33,10 @@ def _shifted_pairs(n: int, res_m: float, g: torch.Generator) -> tuple[torch.Tens
 def test_radar_encoder_learns_translation_with_the_svd_loss(tiny_cfg):
     cfg = tiny_cfg(radar_px=SIDE, radar_patch_px=8, radar_unet_channels=(8, 16, 32), radar_match_temperature=0.01)
     enc = RadarEncoder(cfg)
-    opt = torch.optim.Adam(enc.parameters(), lr=3e-3)
+    opt = torch.optim.Adam(enc.parameters(), lr=1e-3)
     g = torch.Generator().manual_seed(1)
-    for _ in range(150):
-        scans, target = _shifted_pairs(6, cfg.radar_res_m, g)
+    for _ in range(160):
+        scans, target = _shifted_pairs(8, cfg.radar_res_m, g)
         loss = radar_svd_loss(enc(scans).pose_aux, target)
         opt.zero_grad()
         loss.backward()
@@ -44,5 +44,5 @@ def test_radar_encoder_learns_translation_with_the_svd_loss(tiny_cfg):
     scans, target = _shifted_pairs(32, cfg.radar_res_m, torch.Generator().manual_seed(99))
     with torch.no_grad():
         err_m = (enc(scans).pose_aux[..., :2] - target[..., :2]).abs().mean()
-    baseline_m = target[..., :2].abs().mean()  # predicting no motion (~0.86 m)
-    assert err_m < 0.35 * baseline_m, (err_m.item(), baseline_m.item())
+    baseline_m = target[..., :2].abs().mean()  # predicting no motion (0.89 m); trained: ~0.09 m
+    assert err_m < 0.3 * baseline_m, (err_m.item(), baseline_m.item())
