@@ -28,6 +28,10 @@ def test_wrong_type_names_key(tmp_path):
         load_config(p)
 
 
+def test_override_exponent_without_dot_is_a_number():
+    assert load_config(None, ["train.lr=5e-4"]).train.lr == 5e-4
+
+
 def test_override_and_round_trip():
     cfg = load_config(None, ["train.epochs=3", "train.lr=0.5"])
     assert cfg.train.epochs == 3 and cfg.train.lr == 0.5

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hybrid.data.poses import write_text_atomic  # noqa: F401  (the shared text writer)
+from hybrid.data.poses import _UMASK, write_text_atomic  # noqa: F401  (the shared text writer)
 from hybrid.errors import DataError, SyncError
 
 US_DIGITS = 16
@@ -28,6 +28,7 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> None:
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp creates 0600; give the file normal permissions
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -15,8 +15,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +27,7 @@ from torch.utils.data import DataLoader, Subset
 
 from hybrid.config import Config, config_to_dict
 from hybrid.data.dataset import FrameWindowDataset, collate
+from hybrid.data.fileio import write_text_atomic
 from hybrid.data.sequence import BoreasSequence, find_sequences
 from hybrid.errors import CheckpointError, DataError
 from hybrid.metrics import kitti_metrics
@@ -57,10 +56,7 @@ class TrainResult:
 
 
 def _write_json_atomic(path: Path, obj: Any) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "w") as fh:
-        json.dump(obj, fh, indent=2)
-    os.replace(tmp, path)
+    write_text_atomic(path, json.dumps(obj, indent=2))
 
 
 def _split_dirs(data_dir: Path) -> tuple[list[Path], list[Path]]:
@@ -235,6 +231,10 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
                 bar.update(1)
                 if step % tc.log_every == 0:
                     bar.set_postfix(loss=f"{float(terms['total'].detach()):.4g}")
+                    if bar.disable:  # no terminal (e.g. nohup): progress goes to the log
+                        log.info("epoch %d step %d/%d loss %.4g (%.2f windows/s)", epoch + 1,
+                                 step + 1, len(loader), float(terms["total"].detach()),
+                                 (step + 1) * tc.batch_size / (time.perf_counter() - t_start))
         if bar is not None:
             bar.close()
         elapsed = time.perf_counter() - t_start
