@@ -14,11 +14,26 @@ from pathlib import Path
 
 import numpy as np
 
-from hybrid.data.poses import _UMASK, write_text_atomic  # noqa: F401  (the shared text writer)
 from hybrid.errors import DataError, SyncError
 
 US_DIGITS = 16
 NS_DIGITS = 19
+
+
+def _current_umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _current_umask()
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically: a temp file in the same folder, then
+    ``os.replace``. A reader never sees a half-written file, and a crash leaves the old file (if
+    any) intact."""
+    write_bytes_atomic(path, text.encode("utf-8"))
 
 
 def write_bytes_atomic(path: str | Path, data: bytes) -> None:

@@ -21,13 +21,12 @@ file and the 1-based line. :func:`write_text_atomic` is the atomic writer shared
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from hybrid.data.fileio import write_text_atomic  # noqa: F401  (re-exported)
 from hybrid.errors import DataError, SyncError
 from hybrid.geometry import boreas_angles, boreas_rotation, interpolate_poses, make_pose
 
@@ -39,33 +38,6 @@ _N_COLS = 13
 _US_DIGITS = 16
 _NS_DIGITS = 19
 _NS_PER_US = 1000
-
-
-def _current_umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-_UMASK = _current_umask()
-
-
-def write_text_atomic(path: str | Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically: a temp file in the same folder, then ``os.replace``.
-
-    A reader never sees a half-written file, and a crash leaves the old file (if any) intact.
-    """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp creates 0600; give the file normal permissions
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:

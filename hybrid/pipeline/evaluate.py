@@ -26,10 +26,11 @@ import numpy as np
 from hybrid.config import Config, load_config
 from hybrid.data.sequence import BoreasSequence, find_sequences
 from hybrid.errors import DataError
-from hybrid.geometry import inverse, se3_log
+from hybrid.geometry import inverse
 from hybrid.pipeline.inference import load_model, predict_sequence, resolve_device
 from hybrid.pipeline.run_sequence import _write_text_atomic
-from hybrid.pipeline.smoothing import GnssOptions, pose_nees, smooth, trajectory_metrics
+from hybrid.pipeline.smoothing import (GnssOptions, pose_errors, pose_nees, smooth,
+                                       trajectory_metrics)
 from hybrid.pipeline.sources import RelativePoses
 from hybrid.report import markdown_table
 
@@ -45,16 +46,10 @@ ICP_SIGMAS = np.array([0.3, 0.3, 0.5, np.radians(1.0), np.radians(1.0), np.radia
 def coverage(result, gt_body: np.ndarray, skip_first: int = 1) -> dict[str, float]:
     """Fraction of per-component pose errors inside the 1σ and 2σ of the marginals
     (Gaussian: 0.683 and 0.954)."""
-    z = []
-    for k in range(skip_first, len(result.t_us)):
-        cov = result.cov_rot_trans[k]
-        if not np.all(np.isfinite(cov)):
-            continue
-        e = se3_log(inverse(result.T_w_b[k]) @ gt_body[k])
-        z.append(np.abs(e) / np.sqrt(np.diag(cov)))
-    if not z:
+    errs = pose_errors(result, gt_body, skip_first)
+    if not errs:
         return {"cov_1sigma": float("nan"), "cov_2sigma": float("nan")}
-    z = np.concatenate(z)
+    z = np.concatenate([np.abs(e) / np.sqrt(np.diag(cov)) for e, cov in errs])
     return {"cov_1sigma": float(np.mean(z <= 1.0)), "cov_2sigma": float(np.mean(z <= 2.0))}
 
 

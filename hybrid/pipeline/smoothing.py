@@ -147,20 +147,23 @@ def smooth(sequence: BoreasSequence, rel: RelativePoses, data_cfg: DataConfig,
                            smoothed_result=result, graph_seconds=graph_seconds, gnss_fixes=fixes)
 
 
-def pose_nees(result: SmootherResult, gt_body: np.ndarray, skip_first: int = 1) -> float:
-    """Average NEES of the smoother's marginal pose covariances against ground truth.
-
-    Error ``e = Log(T_est^-1 T_gt)`` in GTSAM's tangent order ``[rot, trans]`` (body frame,
-    matching the marginals); NEES_k = e_k^T Σ_k^-1 e_k; consistent covariances give 6 on
-    average. The first state (fixed by the prior) is skipped.
-    """
-    vals = []
+def pose_errors(result: SmootherResult, gt_body: np.ndarray, skip_first: int = 1
+                ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``(e_k, Σ_k)`` per state with a finite marginal: ``e = Log(T_est^-1 T_gt)`` in GTSAM's
+    tangent order ``[rot, trans]`` (body frame, matching the marginals). The first state (fixed
+    by the prior) is skipped."""
+    out = []
     for k in range(skip_first, len(result.t_us)):
         cov = result.cov_rot_trans[k]
-        if not np.all(np.isfinite(cov)):
-            continue
-        e = se3_log(inverse(result.T_w_b[k]) @ gt_body[k])
-        vals.append(float(e @ np.linalg.solve(cov, e)))
+        if np.all(np.isfinite(cov)):
+            out.append((se3_log(inverse(result.T_w_b[k]) @ gt_body[k]), cov))
+    return out
+
+
+def pose_nees(result: SmootherResult, gt_body: np.ndarray, skip_first: int = 1) -> float:
+    """Average NEES ``e^T Σ^-1 e`` of the marginal pose covariances against ground truth;
+    consistent covariances give 6 (the dimension) on average."""
+    vals = [float(e @ np.linalg.solve(cov, e)) for e, cov in pose_errors(result, gt_body, skip_first)]
     return float(np.mean(vals)) if vals else float("nan")
 
 
