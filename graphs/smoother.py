@@ -267,6 +267,10 @@ def solve_batch(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, cfg: Gr
     # QR, not Cholesky: long IMU chains are too ill-conditioned for Cholesky, which then rejects
     # steps and LM crawls (100 iterations, metres off) where QR converges in ~4 iterations.
     params.setLinearSolverType("MULTIFRONTAL_QR")
+    # Badly inconsistent inputs (e.g. an untrained network's over-confident covariances against
+    # the IMU) can need heavy damping for the first steps; GTSAM's default cap (1e5) then stops
+    # LM at iteration 0 with the initial values.
+    params.setlambdaUpperBound(1e12)
     optimizer = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
     result = optimizer.optimize()
     logger.info("LM: %d iterations, error %.4g -> %.4g", optimizer.iterations(),
