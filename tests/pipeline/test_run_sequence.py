@@ -100,13 +100,23 @@ def test_gnss_pulls_trajectory_within_noise(long_tiny_sequence):
 
 
 def test_evaluate_tables(tiny_dataset, tiny_checkpoint, tmp_path):
-    md = evaluate([tiny_checkpoint, "baseline:radar-icp"], tiny_dataset, tmp_path / "ev",
+    md = evaluate([tiny_checkpoint, "baseline:radar-icp", "baseline:imu"], tiny_dataset, tmp_path / "ev",
                   split="val", use_gnss=True)
     assert "## Per weather" in md and "radar-icp" in md and "night" in md
     for f in ("results.md", "results.json", "per_sequence.csv", "per_length.csv",
               "per_weather.csv", "summary.csv"):
         assert (tmp_path / "ev" / f).is_file()
     res = json.loads((tmp_path / "ev" / "results.json").read_text())
-    assert set(res) == {tiny_checkpoint.parent.name, "radar-icp"}
+    assert set(res) == {tiny_checkpoint.parent.name, "radar-icp", "imu"}
     icp = res["radar-icp"]["aggregate"]["smoothed"]
     assert icp["ate_m"] is not None and icp["ate_m"] < 5.0
+    # IMU dead reckoning from the true initial state: open loop only, small drift over 40 m
+    imu = res["imu"]["aggregate"]
+    assert set(imu) == {"open_loop"} and imu["open_loop"]["ate_m"] < 2.0
+
+
+def test_unknown_baseline_is_a_clear_error(tiny_dataset, tmp_path):
+    from hybrid.errors import DataError
+
+    with pytest.raises(DataError, match="unknown baseline 'baseline:lidar'"):
+        evaluate(["baseline:lidar"], tiny_dataset, tmp_path / "ev", split="val")
