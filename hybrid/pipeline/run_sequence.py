@@ -36,10 +36,12 @@ log = logging.getLogger(__name__)
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
 DEFAULT_CHECKPOINT = ASSETS / "raci_default.pt"
-# The embedded default: a real Boreas motion piece (a loop of suburban Toronto streets) in snow.
-DEFAULT_TRAJECTORY = "boreas-demo:boreas-2021-08-05-13-34:1200:600"
+# The embedded default: a 500 m procedural drive (turns, a roundabout, stops; ~54 s, ~215
+# radar frames) in snow. Procedural seed 11 is not in any split of configs/sim/default.yaml, so
+# the shipped model has never seen this route.
+DEFAULT_TRAJECTORY = "procedural:500"
 DEFAULT_WEATHER = "snow"
-DEFAULT_SEED = 2026
+DEFAULT_SEED = 11
 DEFAULT_SEQUENCE_DIR = "default-sequence"
 
 
@@ -82,12 +84,12 @@ def _write_cov_csv(path: Path, t_us: np.ndarray, cov: np.ndarray) -> Path:
 def default_sequence(out_dir: Path) -> Path:
     """Simulate (once; deterministic) the embedded default sequence under ``out_dir``."""
     from hybrid.sim.config import SimConfig
-    from hybrid.sim.writer import simulate_sequence
+    from hybrid.sim.writer import sequence_name, simulate_sequence
 
     parent = out_dir / DEFAULT_SEQUENCE_DIR
-    existing = [p for p in parent.glob("*") if p.is_dir() and (p / "applanix").is_dir()]
-    if existing:
-        return existing[0]
+    existing = parent / sequence_name(DEFAULT_TRAJECTORY, DEFAULT_WEATHER, DEFAULT_SEED)
+    if (existing / "applanix").is_dir():
+        return existing
     log.info("simulating the default sequence (%s, %s, seed %d) into %s", DEFAULT_TRAJECTORY,
              DEFAULT_WEATHER, DEFAULT_SEED, parent)
     return simulate_sequence(parent, DEFAULT_TRAJECTORY, DEFAULT_WEATHER, DEFAULT_SEED,
