@@ -98,9 +98,10 @@ class _Model:
                              flags=pred.flags)
 
 
-def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str = "batch"
-                      ) -> dict[str, Any]:
-    """Metrics of one model on one sequence for each trajectory kind."""
+def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str = "batch",
+                      plot_dir: Path | None = None) -> dict[str, Any]:
+    """Metrics of one model on one sequence for each trajectory kind; with ``plot_dir``, also
+    ``<sequence>_trajectories.png`` and (network models) ``<sequence>_masks.png`` there."""
     seq = BoreasSequence(seq_path, model.cfg.data)
     if model.name == "imu":
         return _evaluate_imu_only(seq, model.cfg)
@@ -111,6 +112,18 @@ def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str =
                                        gnss=GnssOptions(rate_hz=1.0, sigma_m=1.5))
     gt = runs["smoothed"].ground_truth
     gt_body = gt.T_world_sensor @ inverse(seq.calib.T_applanix_radar)
+    if plot_dir is not None:
+        from hybrid.pipeline import plots
+
+        shown = {"ground truth": gt, "open loop": runs["smoothed"].open_loop,
+                 "smoothed": runs["smoothed"].smoothed}
+        if "smoothed_gnss" in runs:
+            shown["smoothed + GNSS"] = runs["smoothed_gnss"].smoothed
+        plots.plot_trajectories(plot_dir / f"{seq.name}_trajectories.png", shown,
+                                title=f"{model.name}: {seq.name} ({seq.weather})")
+        if rel.masks:
+            t_s = (np.array([f.t0_us for f in rel.frames]) - rel.frames[0].t0_us) * 1e-6
+            plots.plot_masks(plot_dir / f"{seq.name}_masks.png", rel.masks, t_s, rel.flags)
     out: dict[str, Any] = {"sequence": seq.name, "weather": seq.weather,
                            "length_m": gt.path_length_m(),
                            "open_loop": trajectory_metrics(gt, runs["smoothed"].open_loop)}
@@ -224,8 +237,9 @@ def format_results(results: dict[str, dict[str, Any]]) -> tuple[str, dict[str, s
 def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str | Path,
              split: str = "test", use_gnss: bool = True, overrides: tuple[str, ...] = (),
              config_path: str | Path | None = None, device: str | None = None,
-             mode: str = "batch") -> str:
-    """Evaluate every model on every sequence of ``data_dir/split`` (or ``data_dir``)."""
+             mode: str = "batch", plots: bool = True) -> str:
+    """Evaluate every model on every sequence of ``data_dir/split`` (or ``data_dir``); with
+    ``plots``, per-sequence trajectory and attention-mask plots go to ``OUT/plots/<model>/``."""
     data_dir = Path(data_dir)
     root = data_dir / split if (data_dir / split).is_dir() else data_dir
     seqs = find_sequences(root)
@@ -237,7 +251,8 @@ def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str |
 
     for spec in checkpoints:
         model = _Model(str(spec), overrides, config_path, dev)
-        per_seq = [evaluate_sequence(model, p, use_gnss, mode)
+        plot_dir = Path(out_dir) / "plots" / model.name if plots else None
+        per_seq = [evaluate_sequence(model, p, use_gnss, mode, plot_dir)
                    for p in tqdm(seqs, desc=f"evaluate {model.name}", unit="seq", disable=None)]
         name = model.name
         while name in results:

@@ -108,6 +108,10 @@ def test_evaluate_tables(tiny_dataset, tiny_checkpoint, tmp_path):
         assert (tmp_path / "ev" / f).is_file()
     res = json.loads((tmp_path / "ev" / "results.json").read_text())
     assert set(res) == {tiny_checkpoint.parent.name, "radar-icp", "imu"}
+    seq_name = res["radar-icp"]["sequences"][0]["sequence"]
+    net_plots = tmp_path / "ev" / "plots" / tiny_checkpoint.parent.name
+    assert (net_plots / f"{seq_name}_masks.png").is_file()
+    assert (net_plots / f"{seq_name}_trajectories.png").is_file()
     icp = res["radar-icp"]["aggregate"]["smoothed"]
     assert icp["ate_m"] is not None and icp["ate_m"] < 5.0
     # IMU dead reckoning from the true initial state: open loop only, small drift over 40 m
