@@ -11,7 +11,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from hybrid.data.fileio import write_bytes_atomic
+from hybrid.data.fileio import decode_png, write_bytes_atomic
 from hybrid.errors import DataError
 
 
@@ -28,13 +28,7 @@ def read_camera_png(path: str | Path, height: int, width: int) -> np.ndarray:
     path = Path(path)
     if height < 1 or width < 1:
         raise DataError(f"{path}: camera size must be positive, got {height}x{width} px")
-    try:
-        raw = np.fromfile(path, dtype=np.uint8)
-    except OSError as err:
-        raise DataError(f"camera image not readable: {path}: {err}") from err
-    img = cv2.imdecode(raw, cv2.IMREAD_UNCHANGED) if raw.size else None
-    if img is None:
-        raise DataError(f"{path}: corrupt or truncated camera PNG ({raw.size} bytes)")
+    img = decode_png(path, "camera", "image")
     if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] not in (3, 4):
         raise DataError(f"{path}: camera PNG must be 8-bit RGB, got shape {img.shape} {img.dtype}")
     rgb = cv2.cvtColor(img, cv2.COLOR_BGR2RGB if img.shape[2] == 3 else cv2.COLOR_BGRA2RGB)

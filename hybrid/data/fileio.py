@@ -51,6 +51,25 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> None:
         raise
 
 
+def decode_png(path: Path, sensor: str, item: str) -> np.ndarray:
+    """Read and decode a PNG as stored (``cv2.IMREAD_UNCHANGED``); shared by the radar and camera
+    readers.
+
+    Raises:
+        DataError: unreadable, empty, corrupt or truncated file (names the file and sensor).
+    """
+    import cv2
+
+    try:
+        raw = np.fromfile(path, dtype=np.uint8)
+    except OSError as err:
+        raise DataError(f"{sensor} {item} not readable: {path}: {err}") from err
+    img = cv2.imdecode(raw, cv2.IMREAD_UNCHANGED) if raw.size else None
+    if img is None:
+        raise DataError(f"{path}: corrupt or truncated {sensor} PNG ({raw.size} bytes)")
+    return img
+
+
 def format_stamp(t_us: int, stamp_digits: int = US_DIGITS) -> str:
     """int64 µs -> the file text: 16-digit µs or 19-digit ns (µs * 1000)."""
     if stamp_digits == US_DIGITS:

@@ -32,7 +32,7 @@ from hybrid.constants import (
     RADAR_RANGE_OFFSET_M,
     RADAR_VALID_FLAG,
 )
-from hybrid.data.fileio import write_bytes_atomic
+from hybrid.data.fileio import decode_png, write_bytes_atomic
 from hybrid.errors import DataError, SyncError
 
 _TWO_PI = 2.0 * np.pi
@@ -139,13 +139,7 @@ def decode_radar_png(path: str | Path, range_res_m: float,
         SyncError: azimuth stamps not strictly increasing.
     """
     path = Path(path)
-    try:
-        raw = np.fromfile(path, dtype=np.uint8)
-    except OSError as err:
-        raise DataError(f"radar scan not readable: {path}: {err}") from err
-    img = cv2.imdecode(raw, cv2.IMREAD_UNCHANGED) if raw.size else None
-    if img is None:
-        raise DataError(f"{path}: corrupt or truncated radar PNG ({raw.size} bytes)")
+    img = decode_png(path, "radar", "scan")
     if img.ndim != 2 or img.dtype != np.uint8:
         raise DataError(f"{path}: radar PNG must be 8-bit grayscale, got shape {img.shape} "
                         f"{img.dtype}")
