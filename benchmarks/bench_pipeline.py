@@ -8,12 +8,15 @@ File reading (PNG decode) is timed separately: a live system gets decoded messag
 
     OMP_NUM_THREADS=1 python benchmarks/bench_pipeline.py [--sequence DIR] [--checkpoint PT]
         [--config configs/default.yaml] [--frames 40] [--device cpu] [--threads 1] [--agreement]
+        [--no-cache]
 
 Without ``--sequence`` a procedural drive is simulated (config's ``sim`` section) into a temp
 folder; without ``--checkpoint`` an untrained, seeded network of the config's size is used
 (latency does not depend on the weights; the output says so). ``--agreement`` also runs the
 offline path (``predict_sequence`` + ``smooth(mode="incremental")``) on the same frames and prints
-the largest pose difference to the streamed trajectory.
+the largest pose difference to the streamed trajectory. ``--no-cache`` encodes both scans and
+images of every frame (``EstimatorOptions(cache_encodings=False)``), for the A/B of the stream
+cache.
 """
 from __future__ import annotations
 
@@ -30,7 +33,7 @@ import torch
 from hybrid.config import DEFAULT_CONFIG, load_config
 from hybrid.constants import RADAR_HZ
 from hybrid.data.sequence import BoreasSequence
-from hybrid.estimator import Estimator
+from hybrid.estimator import Estimator, EstimatorOptions
 
 BUDGET_MS = 1000.0 / RADAR_HZ
 
@@ -93,6 +96,8 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     ap.add_argument("--agreement", action="store_true",
                     help="compare with the offline incremental pipeline (implies --frames 0)")
+    ap.add_argument("--no-cache", action="store_true",
+                    help="re-encode each frame's first scan/image (no stream cache)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
@@ -136,7 +141,9 @@ def main() -> None:
     ref, T_w_b0 = None, None
     if args.agreement:
         ref, T_w_b0 = _offline(seq, model, cfg, args.device)
-    est = Estimator(None, seq.calib, T_w_b0, model=model, config=cfg, device=args.device)
+    est = Estimator(None, seq.calib, T_w_b0, model=model, config=cfg, device=args.device,
+                    options=EstimatorOptions(cache_encodings=not args.no_cache))
+    print(f"stream cache of scan/image encodings: {'off' if args.no_cache else 'on'}")
     push_s = {"imu": [], "radar": [], "camera": []}
     frame_push_s: list[float] = []
     read_s = 0.0

@@ -45,7 +45,10 @@ model:
   covariance_head_hidden_dim: 64
   log_var_min: -12.0
   log_var_max: 4.0
-train: {}
+train: {}  # hybrid/train/config.py TrainConfig: paper defaults (Adam 1e-4, batch 8, 15 epochs,
+  # MSE warm-up 5 epochs then Gaussian NLL); CPU budgets cap train.max_windows_per_epoch.
+  # Staged training: train.init_from=[runs/imu/best.pt] starts the encoders (train.init_modules)
+  # from single-sensor runs; docs/RESULTS.md lists the recipes that were measured.
 graph:  # factor graph (graphs/config.py GraphConfig; defaults shown)
   # IMU noise, datasheet units (automotive MEMS, Bosch BMI088 class)
   accel_noise_density: 2.0e-3       # m/s^2/sqrt(Hz)

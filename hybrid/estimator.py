@@ -88,6 +88,9 @@ class EstimatorOptions:
         max_pending_s: radar scans may wait at most this long [s] for IMU/camera; more is a
             :class:`SyncError` (an IMU stream that stopped), which keeps memory bounded.
         timing_history: how many per-frame timings :attr:`Estimator.timings` keeps.
+        cache_encodings: reuse the network's encoding of a frame's second radar scan and camera
+            image as the next frame's first (``RaciNet`` stream cache): the same outputs, each
+            scan and image encoded once instead of twice.
     """
 
     use_gnss: bool = False
@@ -96,6 +99,7 @@ class EstimatorOptions:
     initial_vel_w: Optional[tuple[float, float, float]] = None
     max_pending_s: float = 10.0
     timing_history: int = 10_000
+    cache_encodings: bool = True
 
 
 @dataclass(frozen=True)
@@ -262,6 +266,7 @@ class Estimator:
         self._pending: deque[_Interval] = deque()
         self._smoother: Optional[IncrementalSmoother] = None
         self._net_state = None
+        self._net_cache, self._net_cache_t_us = None, None  # encodings of the scan/image at a stamp
         self._latest: Optional[PoseEstimate] = None
         self._flushing = False
         self._camera_out = False
@@ -548,8 +553,11 @@ class Estimator:
             out = self.model.step(radar, camera, torch.from_numpy(imu_res)[None].to(dev),
                                   camera_valid=torch.tensor([cam_valid], dtype=torch.bool, device=dev),
                                   radar_valid=torch.ones(1, 2, dtype=torch.bool, device=dev),
-                                  state=self._net_state)
+                                  state=self._net_state,
+                                  cache=self._net_cache if self._net_cache_t_us == iv.t0_us else None)
         self._net_state = out.state
+        if self.options.cache_encodings:  # valid for the next frame that starts at this stamp
+            self._net_cache, self._net_cache_t_us = out.cache, iv.t1_us
         pose = out.pose[0, 0].double().cpu().numpy()
         cov = out.cov[0, 0].double().cpu().numpy()
         return pose, cov, bool(cam_valid[0] and cam_valid[1])

@@ -101,6 +101,14 @@ class CameraEncoder(nn.Module):
             feature ``(B, W, camera_feature_dim)``;
             flow ``(B, W, 2, H/8, W/8)`` from image k to image k+1 [1/8-res px].
         """
+        feature, flow, _ = self.encode(camera)
+        return feature, flow
+
+    def encode(self, camera: torch.Tensor, first_fmap: torch.Tensor | None = None
+               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`forward` that also returns the feature map ``(B, D, H/8, W/8)`` of the last image
+        and accepts ``first_fmap``, the feature map of ``camera[:, 0]`` when the caller already has
+        it (streaming: the previous window's last one), which is then not encoded again."""
         cfg = self.cfg
         check_shape("camera", camera, (None, None, 3, cfg.camera_height, cfg.camera_width), "(B, W+1, 3, H, W)")
         batch, n_images = camera.shape[:2]
@@ -110,8 +118,15 @@ class CameraEncoder(nn.Module):
         images = 2.0 * camera - 1.0  # [0, 1] -> [-1, 1]
 
         # 1. encoders: features of every image once, context of the first image of each pair
-        fmaps = self.feature_encoder(images.flatten(0, 1))
-        fmaps = fmaps.reshape(batch, n_images, *fmaps.shape[1:])
+        if first_fmap is None:
+            fmaps = self.feature_encoder(images.flatten(0, 1))
+            fmaps = fmaps.reshape(batch, n_images, *fmaps.shape[1:])
+        else:
+            if first_fmap.shape[0] != batch:
+                raise ValueError(f"camera: the cached first feature map has batch {first_fmap.shape[0]}, "
+                                 f"expected {batch}")
+            rest = self.feature_encoder(images[:, 1:].flatten(0, 1))
+            fmaps = torch.cat([first_fmap[:, None], rest.reshape(batch, n_frames, *rest.shape[1:])], dim=1)
         fmap1, fmap2 = fmaps[:, :-1].flatten(0, 1), fmaps[:, 1:].flatten(0, 1)  # (B*W, D, h, w)
         hidden, context = torch.split(
             self.context_encoder(images[:, :-1].flatten(0, 1)), [cfg.camera_hidden_dim, cfg.camera_context_dim], 1
@@ -134,4 +149,5 @@ class CameraEncoder(nn.Module):
         # 4. pool [flow, hidden] -> FC
         pooled = F.adaptive_avg_pool2d(torch.cat([flow, hidden], dim=1), cfg.camera_pool_hw)
         feature = self.fc(pooled.flatten(1))
-        return feature.reshape(batch, n_frames, -1), flow.reshape(batch, n_frames, *flow.shape[1:])
+        return (feature.reshape(batch, n_frames, -1), flow.reshape(batch, n_frames, *flow.shape[1:]),
+                fmaps[:, -1])

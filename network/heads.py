@@ -17,14 +17,44 @@ N_OFF_DIAG = POSE_DIM * (POSE_DIM - 1) // 2  # 15 strictly-lower Cholesky entrie
 
 
 class PoseHead(nn.Module):
-    """``(B, W, hidden) -> (B, W, 6)`` ``[t, r]``."""
+    """``(B, W, hidden) -> (B, W, 6)`` ``[t, r]``.
+
+    The MLP predicts the pose in units of the training targets' spread:
+    ``pose = pose_mean + pose_std * MLP(h)``. The two buffers (state_dict) are set from the
+    training targets with :meth:`set_normalisation` (defaults: mean 0, std 1). Without them the
+    last layer must learn outputs that span ~2 m forward and ~1e-3 rad in roll at once, which
+    Adam with a small learning rate does not reach in a CPU-sized training budget.
+    """
+
+    pose_mean: torch.Tensor
+    pose_std: torch.Tensor
 
     def __init__(self, in_dim: int, hidden_dim: int) -> None:
         super().__init__()
+        self.register_buffer("pose_mean", torch.zeros(POSE_DIM))
+        self.register_buffer("pose_std", torch.ones(POSE_DIM))
         self.mlp = nn.Sequential(nn.Linear(in_dim, hidden_dim), nn.LeakyReLU(0.1), nn.Linear(hidden_dim, POSE_DIM))
 
+    def set_normalisation(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        """Set the buffers in place. Args: mean, std ``(6,)`` ``[m x3, rad x3]``; std > 0."""
+        mean, std = _check_stats("pose", mean, std, self.pose_mean.dtype)
+        self.pose_mean.copy_(mean)
+        self.pose_std.copy_(std)
+
     def forward(self, h: torch.Tensor) -> torch.Tensor:
-        return self.mlp(h)
+        return self.pose_mean + self.pose_std * self.mlp(h)
+
+
+def _check_stats(name: str, mean: torch.Tensor, std: torch.Tensor, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+    mean = torch.as_tensor(mean, dtype=dtype)
+    std = torch.as_tensor(std, dtype=dtype)
+    if mean.shape != (POSE_DIM,) or std.shape != (POSE_DIM,):
+        raise ValueError(f"{name} normalisation: expected mean and std of shape (6,), got "
+                         f"{tuple(mean.shape)} and {tuple(std.shape)}")
+    if not torch.isfinite(mean).all() or not torch.isfinite(std).all() or not (std > 0).all():
+        raise ValueError(f"{name} normalisation: expected finite mean and std > 0, got mean={mean.tolist()}, "
+                         f"std={std.tolist()}")
+    return mean, std
 
 
 class CovarianceHead(nn.Module):
@@ -37,19 +67,31 @@ class CovarianceHead(nn.Module):
     outputs), each row then normalised to unit length. So ``diag(Σ) = σ²`` exactly (``log_var`` keeps
     its clamp), ``Σ`` is symmetric positive definite by construction, and the correlations cannot
     make it numerically singular.
+
+    The MLP output is offset by the buffer ``log_var_offset`` (``2 log`` of the training targets'
+    std, set with :meth:`set_target_std`; default 0) so that an untrained head starts at the
+    targets' spread rather than at 1 m² and 1 rad² for every component.
     """
+
+    log_var_offset: torch.Tensor
 
     def __init__(self, in_dim: int, hidden_dim: int, mode: CovarianceMode, log_var_min: float, log_var_max: float) -> None:
         super().__init__()
         self.mode = CovarianceMode(mode)
         self.log_var_min, self.log_var_max = log_var_min, log_var_max
         out_dim = POSE_DIM + (N_OFF_DIAG if self.mode is CovarianceMode.FULL else 0)
+        self.register_buffer("log_var_offset", torch.zeros(POSE_DIM))
         self.mlp = nn.Sequential(nn.Linear(in_dim, hidden_dim), nn.LeakyReLU(0.1), nn.Linear(hidden_dim, out_dim))
+
+    def set_target_std(self, std: torch.Tensor) -> None:
+        """Offset the log-variances by ``2 log std`` (std ``(6,)`` of the training targets)."""
+        _, std = _check_stats("covariance", torch.zeros(POSE_DIM), std, self.log_var_offset.dtype)
+        self.log_var_offset.copy_(2.0 * torch.log(std))
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Args: x ``(B, W, in_dim)``. Returns log_var ``(B, W, 6)``, cov ``(B, W, 6, 6)``."""
         raw = self.mlp(x)
-        log_var = raw[..., :POSE_DIM].clamp(self.log_var_min, self.log_var_max)
+        log_var = (raw[..., :POSE_DIM] + self.log_var_offset).clamp(self.log_var_min, self.log_var_max)
         if self.mode is CovarianceMode.DIAG:
             return log_var, torch.diag_embed(torch.exp(log_var))
         rows, cols = torch.tril_indices(POSE_DIM, POSE_DIM, offset=-1, device=x.device)

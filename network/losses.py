@@ -100,10 +100,18 @@ def raci_loss(
     radar_pose_aux: torch.Tensor | None = None,
     radar_target: torch.Tensor | None = None,
     radar_aux_weight: float = 0.0,
+    nll_weight: float = 1.0,
+    nll_detach_pose: bool = False,
 ) -> dict[str, torch.Tensor]:
     """The training objective.
 
-    ``total = (NLL if use_nll else weighted MSE) + radar_aux_weight * radar SVD loss``.
+    ``total = (nll_weight * NLL if use_nll else weighted MSE) + radar_aux_weight * radar SVD loss``.
+
+    With ``nll_detach_pose`` the NLL sees the pose as a constant, so it trains only the
+    covariance head, and the pose keeps the paper's weighted MSE throughout:
+    ``total = weighted MSE + nll_weight * NLL(pose.detach()) + ...``. Without it the NLL's pose
+    gradient ``e_i / σ_i²`` weights each component by its predicted precision; rotations
+    (σ² ~ 1e-5 rad²) then outweigh the forward translation (σ² ~ 0.1 m²) ~10⁴ : 1.
 
     Args:
         pose, target: ``(B, W, 6)``; weights ``(6,)`` from :func:`loss_weights`.
@@ -117,15 +125,16 @@ def raci_loss(
     terms = {"mse": weighted_mse(pose, target, weights)}
     total = terms["mse"]
     if use_nll:
+        nll_pose = pose.detach() if nll_detach_pose else pose
         if CovarianceMode(covariance) is CovarianceMode.FULL:
             if cov is None:
                 raise ValueError("raci_loss: use_nll with covariance='full' needs cov (B, W, 6, 6)")
-            terms["nll"] = gaussian_nll_full(pose, target, cov)
+            terms["nll"] = gaussian_nll_full(nll_pose, target, cov)
         else:
             if log_var is None:
                 raise ValueError("raci_loss: use_nll with covariance='diag' needs log_var (B, W, 6)")
-            terms["nll"] = gaussian_nll_diag(pose, target, log_var)
-        total = terms["nll"]
+            terms["nll"] = gaussian_nll_diag(nll_pose, target, log_var)
+        total = nll_weight * terms["nll"] + (terms["mse"] if nll_detach_pose else 0.0)
     if radar_aux_weight > 0:
         if radar_pose_aux is None or radar_target is None:
             raise ValueError("raci_loss: radar_aux_weight > 0 needs radar_pose_aux and radar_target (B, W, 3)")

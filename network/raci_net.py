@@ -26,11 +26,27 @@ from network.config import FusionMode, MissingCamera, ModelConfig
 from network.fusion import ConcatFusion, SoftFusion, TwoStageAttentionFusion
 from network.heads import CovarianceHead, PoseHead
 from network.imu_encoder import IMU_CHANNELS, ImuEncoder
-from network.radar_encoder import RadarEncoder, RadarEncoding
+from network.radar_encoder import RadarEncoder, RadarEncoding, ScanEncoding
 from network.shapes import check_floating, check_shape
 from network.temporal import TemporalLSTM, TemporalState
 
 _FUSIONS = {FusionMode.TWO_STAGE: TwoStageAttentionFusion, FusionMode.SOFT: SoftFusion, FusionMode.CONCAT: ConcatFusion}
+
+
+@dataclass
+class StreamCache:
+    """Encodings of the last scan and image of a window, with the validity they were made with.
+
+    Streaming passes a window's cache to the next call whose first scan and image are those same
+    ones (the caller guarantees that); each scan then goes through the radar UNet and each image
+    through the camera feature encoder once instead of twice. An entry whose validity differs
+    from the new call's first flag is not used.
+    """
+
+    radar: ScanEncoding | None
+    radar_valid: torch.Tensor | None  # (B,) bool
+    camera_fmap: torch.Tensor | None  # (B, D, H/8, W/8)
+    camera_valid: torch.Tensor | None  # (B,) bool
 
 
 @dataclass
@@ -41,6 +57,7 @@ class FrameFeatures:
     flags: torch.Tensor  # (B, W, 2) float [camera_valid, radar_valid] of each frame
     radar: RadarEncoding | None
     camera_flow: torch.Tensor | None  # (B, W, 2, H/8, W/8)
+    cache: StreamCache
 
 
 @dataclass
@@ -56,6 +73,7 @@ class RaciNetOutput:
         (x forward, y right, yaw about z down) [m, m, rad]; None when the radar is disabled.
     state: temporal LSTM state after the last frame (pass it to the next call).
     flags ``(B, W, 2)``: ``[camera_valid, radar_valid]`` per frame as seen by the fusion.
+    cache: encodings of the last scan / image (see :class:`StreamCache`).
     """
 
     pose: torch.Tensor
@@ -65,6 +83,14 @@ class RaciNetOutput:
     radar_pose_aux: torch.Tensor | None
     state: TemporalState
     flags: torch.Tensor
+    cache: StreamCache | None = None
+
+
+def _cached(entry, cached_valid: torch.Tensor | None, valid_first: torch.Tensor):
+    """The cached entry if it was made with the same validity as the new first scan/image."""
+    if entry is None or cached_valid is None or not torch.equal(cached_valid, valid_first):
+        return None
+    return entry
 
 
 def _frame_valid(valid: torch.Tensor) -> torch.Tensor:
@@ -146,26 +172,33 @@ class RaciNet(nn.Module):
         imu: torch.Tensor | None,
         camera_valid: torch.Tensor | None = None,
         radar_valid: torch.Tensor | None = None,
+        cache: StreamCache | None = None,
     ) -> FrameFeatures:
-        """Run the enabled encoders; each scan and image of the window is encoded once."""
+        """Run the enabled encoders; each scan and image of the window is encoded once (the first
+        ones not at all when ``cache`` has them)."""
         batch, n_frames, ref = self._window(radar, camera, imu)
         camera_valid = self._valid("camera_valid", camera_valid, batch, n_frames, ref)
         radar_valid = self._valid("radar_valid", radar_valid, batch, n_frames, ref)
         camera_ok, radar_ok = _frame_valid(camera_valid), _frame_valid(radar_valid)
         features: dict[str, torch.Tensor] = {}
         radar_out, flow = None, None
+        out_cache = StreamCache(None, None, None, None)
         if self.cfg.use_imu:
             features["imu"] = self.imu_encoder(imu)
         if self.cfg.use_radar:
             radar = torch.where(radar_valid[:, :, None, None, None], radar, torch.zeros_like(radar))
-            radar_out = self.radar_encoder(radar)
+            first = _cached(cache.radar, cache.radar_valid, radar_valid[:, 0]) if cache else None
+            radar_out = self.radar_encoder(radar, first=first)
             features["radar"] = torch.where(radar_ok[..., None], radar_out.feature, self.missing_radar)
+            out_cache.radar, out_cache.radar_valid = radar_out.last_scan, radar_valid[:, -1]
         if self.cfg.use_camera:
             camera = torch.where(camera_valid[:, :, None, None, None], camera, torch.zeros_like(camera))
-            camera_feature, flow = self.camera_encoder(camera)
+            first_fmap = _cached(cache.camera_fmap, cache.camera_valid, camera_valid[:, 0]) if cache else None
+            camera_feature, flow, last_fmap = self.camera_encoder.encode(camera, first_fmap=first_fmap)
             features["camera"] = torch.where(camera_ok[..., None], camera_feature, self.missing_camera)
+            out_cache.camera_fmap, out_cache.camera_valid = last_fmap, camera_valid[:, -1]
         flags = torch.stack([camera_ok, radar_ok], dim=-1).to(ref.dtype)
-        return FrameFeatures(features=features, flags=flags, radar=radar_out, camera_flow=flow)
+        return FrameFeatures(features=features, flags=flags, radar=radar_out, camera_flow=flow, cache=out_cache)
 
     # ------------------------------------------------------------------ model
     def forward(
@@ -176,10 +209,12 @@ class RaciNet(nn.Module):
         camera_valid: torch.Tensor | None = None,
         radar_valid: torch.Tensor | None = None,
         state: TemporalState | None = None,
+        cache: StreamCache | None = None,
     ) -> RaciNetOutput:
-        """A window of W frames; ``state`` carries the temporal LSTM across consecutive windows."""
+        """A window of W frames; ``state`` carries the temporal LSTM across consecutive windows,
+        ``cache`` (the previous output's) the encodings of a shared first scan and image."""
         # encoders (each scan / image once)
-        frames = self.encode_frames(radar, camera, imu, camera_valid, radar_valid)
+        frames = self.encode_frames(radar, camera, imu, camera_valid, radar_valid, cache)
         # fusion: z = [z¯_I; z¯_M; z¯_V]
         fused, masks = self.fusion(frames.features, frames.flags)
         # temporal model over consecutive frames
@@ -191,7 +226,7 @@ class RaciNet(nn.Module):
         return RaciNetOutput(
             pose=pose, log_var=log_var, cov=cov, masks=masks,
             radar_pose_aux=frames.radar.pose_aux if frames.radar is not None else None,
-            state=state, flags=frames.flags,
+            state=state, flags=frames.flags, cache=frames.cache,
         )
 
     def step(
@@ -202,10 +237,12 @@ class RaciNet(nn.Module):
         camera_valid: torch.Tensor | None = None,
         radar_valid: torch.Tensor | None = None,
         state: TemporalState | None = None,
+        cache: StreamCache | None = None,
     ) -> RaciNetOutput:
         """One streaming frame: radar_pair ``(B, 2, 1, P, P)``, camera_pair ``(B, 2, 3, H, W)``,
         imu ``(B, S, 6)``, valid flags ``(B, 2)``. Returns a :class:`RaciNetOutput` with ``W = 1``
-        (index ``[:, 0]``) and the state to pass to the next call."""
+        (index ``[:, 0]``) and the state and cache to pass to the next call (the cache only when
+        the next frame's first scan and image are this frame's second ones)."""
         cfg = self.cfg
         if radar_pair is not None and cfg.use_radar:
             check_shape("radar_pair", radar_pair, (None, 2, 1, cfg.radar_px, cfg.radar_px), "(B, 2, 1, P, P)")
@@ -214,7 +251,7 @@ class RaciNet(nn.Module):
         if imu is not None and cfg.use_imu:
             check_shape("imu", imu, (None, cfg.imu_samples, IMU_CHANNELS), "(B, S, 6)")
             imu = imu[:, None]
-        return self.forward(radar_pair, camera_pair, imu, camera_valid, radar_valid, state)
+        return self.forward(radar_pair, camera_pair, imu, camera_valid, radar_valid, state, cache)
 
     def encoder_parameters(self) -> dict[str, int]:
         """Number of parameters per block (for the benchmark and logs)."""

@@ -103,6 +103,23 @@ def descriptor_map(pyramid: list[torch.Tensor], size_px: int) -> torch.Tensor:
 
 
 @dataclass
+class ScanEncoding:
+    """Per-scan UNet outputs of ``N`` scans (what a frame needs of each of its two scans).
+
+    Streaming reuses the second scan's encoding of frame k as the first of frame k+1
+    (:attr:`RadarEncoding.last_scan`), so each scan goes through the UNet once.
+    """
+
+    desc: torch.Tensor  # (N, C, h, w) L2-normalised descriptors at the matching stride
+    desc_small: torch.Tensor  # (N, c_red, h, w) learned projection for the post-processor
+    det_logits: torch.Tensor  # (N, 1, P, P)
+    scores: torch.Tensor  # (N, 1, P, P)
+
+    def fields(self) -> tuple[torch.Tensor, ...]:
+        return (self.desc, self.desc_small, self.det_logits, self.scores)
+
+
+@dataclass
 class RadarEncoding:
     """Radar encoder outputs for a window."""
 
@@ -111,6 +128,7 @@ class RadarEncoding:
     keypoints_uv: torch.Tensor  # (B, W, N, 2) keypoints of scan k [px]
     pseudo_uv: torch.Tensor  # (B, W, N, 2) their matches in scan k+1 [px]
     match_weights: torch.Tensor  # (B, W, N)
+    last_scan: ScanEncoding  # encoding of scan W (batch B), to pass as ``first`` of the next window
 
 
 class RadarEncoder(nn.Module):
@@ -125,8 +143,17 @@ class RadarEncoder(nn.Module):
         self.desc_proj = nn.Conv2d(desc_channels, cfg.radar_desc_proj_channels, 1)
         self.post_fc = nn.Linear(cfg.radar_keypoints * row_dim, cfg.radar_feature_dim)
 
-    def forward(self, radar: torch.Tensor) -> RadarEncoding:
-        """Args: radar ``(B, W+1, 1, P, P)`` cartesian scans in [0, 1]."""
+    def encode_scans(self, scans: torch.Tensor) -> ScanEncoding:
+        """Steps 1-2 for ``(N, 1, P, P)`` scans."""
+        side = self.cfg.radar_px
+        pyramid, det_logits, scores = self.unet(scans)
+        desc = descriptor_map(pyramid, side // self.cfg.radar_match_stride)  # (N, C, h, w)
+        return ScanEncoding(desc=desc, desc_small=self.desc_proj(desc), det_logits=det_logits, scores=scores)
+
+    def forward(self, radar: torch.Tensor, first: ScanEncoding | None = None) -> RadarEncoding:
+        """Args: radar ``(B, W+1, 1, P, P)`` cartesian scans in [0, 1]; ``first``: the encoding
+        of ``radar[:, 0]`` when the caller already has it (the previous window's ``last_scan``),
+        which is then not encoded again."""
         cfg = self.cfg
         side = cfg.radar_px
         check_shape("radar", radar, (None, None, 1, side, side), "(B, W+1, 1, P, P)")
@@ -134,12 +161,20 @@ class RadarEncoder(nn.Module):
         n_frames = n_scans - 1
         if n_frames < 1:
             raise ValueError(f"radar: expected at least 2 scans (W+1 >= 2), got {n_scans}")
-        map_px = side // cfg.radar_match_stride
 
         # 1-2. UNet and descriptors, each scan once
-        pyramid, det_logits, scores = self.unet(radar.reshape(batch * n_scans, 1, side, side))
-        desc = descriptor_map(pyramid, map_px)  # (B(W+1), C, h, w)
-        desc_small = self.desc_proj(desc)  # (B(W+1), c_red, h, w)
+        if first is None:
+            enc = self.encode_scans(radar.reshape(batch * n_scans, 1, side, side))
+        else:
+            if first.det_logits.shape[0] != batch:
+                raise ValueError(f"radar: the cached first scan has batch {first.det_logits.shape[0]}, "
+                                 f"expected {batch}")
+            rest = self.encode_scans(radar[:, 1:].reshape(batch * n_frames, 1, side, side))
+            enc = ScanEncoding(*(
+                torch.cat([a[:, None], b.reshape(batch, n_frames, *b.shape[1:])], dim=1).flatten(0, 1)
+                for a, b in zip(first.fields(), rest.fields())
+            ))
+        desc, desc_small, det_logits, scores = enc.fields()
         kp_uv, kp_score = spatial_softmax_keypoints(det_logits, scores, cfg.radar_patch_px)
 
         def src(x: torch.Tensor) -> torch.Tensor:  # scans 0..W-1 -> (B*W, ...)
@@ -147,6 +182,9 @@ class RadarEncoder(nn.Module):
 
         def tgt(x: torch.Tensor) -> torch.Tensor:  # scans 1..W -> (B*W, ...)
             return x.reshape(batch, n_scans, *x.shape[1:])[:, 1:].reshape(batch * n_frames, *x.shape[1:])
+
+        def last(x: torch.Tensor) -> torch.Tensor:  # scan W -> (B, ...)
+            return x.reshape(batch, n_scans, *x.shape[1:])[:, -1]
 
         # 3. keypoints of scan k matched into scan k+1
         kp_uv, kp_score = src(kp_uv), src(kp_score)
@@ -180,4 +218,5 @@ class RadarEncoder(nn.Module):
             keypoints_uv=kp_uv.reshape(batch, n_frames, n_kp, 2),
             pseudo_uv=pseudo_uv.reshape(batch, n_frames, n_kp, 2),
             match_weights=weights.reshape(batch, n_frames, n_kp),
+            last_scan=ScanEncoding(*(last(x) for x in enc.fields())),
         )

@@ -437,3 +437,32 @@ def test_radar_and_imu_both_missing_restarts_graph(clean_seq, loaded, caplog):
     before = out[stamps.index(t9)]
     expect = before.T_w_b[:3, 3] + before.vel_w * (t11 - t9) * 1e-6
     np.testing.assert_allclose(restart.T_w_b[:3, 3], expect, atol=1e-6)
+
+
+@pytest.mark.parametrize("seq_name", ["blackout_seq", "drop_seq"])
+def test_encoding_cache_changes_nothing_but_the_work(seq_name, loaded, request):
+    """The stream cache (default) gives the same poses and covariances as encoding both scans and
+    images of every frame, through a camera blackout and a dropped radar scan, and runs the radar
+    UNet about once per scan instead of twice."""
+    model, cfg = loaded
+    seq = BoreasSequence(request.getfixturevalue(seq_name), cfg.data)
+    scans = {"n": 0}
+    handle = model.radar_encoder.unet.register_forward_hook(
+        lambda m, i, o: scans.__setitem__("n", scans["n"] + i[0].shape[0]))
+    try:
+        runs = {}
+        for use_cache in (False, True):
+            scans["n"] = 0
+            est = Estimator(None, seq.calib, model=model, config=cfg,
+                            options=EstimatorOptions(cache_encodings=use_cache))
+            runs[use_cache] = (stream(est, seq), scans["n"])
+    finally:
+        handle.remove()
+    (plain, n_plain), (cached, n_cached) = runs[False], runs[True]
+    assert [o.t_us for o in plain] == [o.t_us for o in cached]
+    for a, b in zip(plain, cached):
+        np.testing.assert_allclose(b.T_w_b, a.T_w_b, atol=1e-6)
+        np.testing.assert_allclose(b.cov_rot_trans, a.cov_rot_trans, rtol=1e-4, atol=1e-12)
+    n_net = sum(o.used_radar for o in plain[1:])
+    assert n_plain == 2 * n_net
+    assert n_cached <= n_net + 3  # one new scan per frame, plus one after each break

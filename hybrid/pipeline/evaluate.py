@@ -2,8 +2,11 @@
 
 Models are checkpoints (RaCI-Net variants: two-stage, soft fusion, ablations) or classical
 baselines: ``baseline:radar-icp`` (strongest returns + point-to-point ICP, no learning, with
-fixed covariances; through the same open-loop / smoothed / smoothed+GNSS path) and
-``baseline:imu`` (IMU-only dead reckoning from the true initial state; open loop only).
+fixed covariances; through the same open-loop / smoothed / smoothed+GNSS path),
+``baseline:mean-motion`` (the training split's mean relative pose for every frame, with the
+training spread as its covariance: what a network that learned nothing from its sensors would
+output; needs ``DATA/train``) and ``baseline:imu`` (IMU-only dead reckoning from the true initial
+state; open loop only).
 
 Aggregation follows the paper / pyboreas: the KITTI errors are averaged over the segments of a
 sequence, then over sequences (per segment length, per weather, and overall).
@@ -38,6 +41,7 @@ log = logging.getLogger(__name__)
 
 TRAJECTORIES = ("open_loop", "smoothed", "smoothed_gnss")
 BASELINE_PREFIX = "baseline:"
+BASELINES = ("radar-icp", "mean-motion", "imu")
 # Fixed 1-sigma of the ICP baseline's relative poses [t(3) m, r(3) rad] for the smoother:
 # the tolerance its tests state for clear weather (0.3 m, 0.5 deg), z/roll/pitch unobserved.
 ICP_SIGMAS = np.array([0.3, 0.3, 0.5, np.radians(1.0), np.radians(1.0), np.radians(0.5)])
@@ -71,18 +75,36 @@ def _icp_relative_poses(seq: BoreasSequence, cfg: Config) -> RelativePoses:
     return RelativePoses(frames=frames, pose=np.stack(poses), cov=cov, masks={})
 
 
+def mean_motion(train_dir: Path, cfg: Config) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and population std ``(6,)`` of the relative poses (network order) of every frame of
+    the sequences in ``train_dir``."""
+    from hybrid.data.frames import build_frames
+
+    paths = find_sequences(train_dir) if train_dir.is_dir() else []
+    if not paths:
+        raise DataError(f"baseline:mean-motion: {train_dir} holds no sequences (the training split "
+                        "of --data is needed for the mean motion)")
+    targets = np.concatenate([[f.target for f in build_frames(BoreasSequence(p, cfg.data), cfg.data)]
+                              for p in paths])
+    return targets.mean(0), targets.std(0)
+
+
 class _Model:
     """A model to evaluate: a checkpoint, or a named classical baseline."""
 
-    def __init__(self, spec: str, overrides: tuple[str, ...], config_path, device) -> None:
+    def __init__(self, spec: str, overrides: tuple[str, ...], config_path, device,
+                 train_dir: Path | None = None) -> None:
         self.spec = spec
         if spec.startswith(BASELINE_PREFIX):
             kind = spec[len(BASELINE_PREFIX):]
-            if kind not in ("radar-icp", "imu"):
-                raise DataError(f"unknown baseline {spec!r}; known: baseline:radar-icp, "
-                                "baseline:imu")
+            if kind not in BASELINES:
+                raise DataError(f"unknown baseline {spec!r}; known: "
+                                + ", ".join(BASELINE_PREFIX + b for b in BASELINES))
             self.name, self.model = kind, None
             self.cfg = load_config(config_path, overrides)
+            if kind == "mean-motion":
+                self.motion = mean_motion(train_dir if train_dir is not None else Path("train"),
+                                          self.cfg)
         else:
             path = Path(spec)
             self.model, self.cfg, _ = load_model(path, device, overrides, config_path)
@@ -90,6 +112,13 @@ class _Model:
         self.device = device
 
     def relative_poses(self, seq: BoreasSequence) -> RelativePoses:
+        if self.name == "mean-motion" and self.model is None:
+            from hybrid.data.frames import build_frames
+
+            frames = build_frames(seq, self.cfg.data)
+            mean, std = self.motion
+            cov = np.broadcast_to(np.diag(np.maximum(std, 1e-6) ** 2), (len(frames), 6, 6)).copy()
+            return RelativePoses(frames=frames, pose=np.tile(mean, (len(frames), 1)), cov=cov, masks={})
         if self.model is None:
             return _icp_relative_poses(seq, self.cfg)
         pred = predict_sequence(self.model, seq, self.cfg.data, self.device,
@@ -250,7 +279,7 @@ def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str |
     from tqdm import tqdm
 
     for spec in checkpoints:
-        model = _Model(str(spec), overrides, config_path, dev)
+        model = _Model(str(spec), overrides, config_path, dev, train_dir=data_dir / "train")
         plot_dir = Path(out_dir) / "plots" / model.name if plots else None
         per_seq = [evaluate_sequence(model, p, use_gnss, mode, plot_dir)
                    for p in tqdm(seqs, desc=f"evaluate {model.name}", unit="seq", disable=None)]

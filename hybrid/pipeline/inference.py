@@ -1,9 +1,10 @@
 """Run RaCI-Net over a whole sequence, in order, carrying the temporal state.
 
 Shared by training validation, ``hybrid run-sequence`` and ``hybrid evaluate``. Frames are fed in
-chunks of consecutive frames (each scan/image encoded once per chunk); the LSTM state is carried
-from chunk to chunk and reset after a gap (frames spanning a radar/IMU gap are dropped by the
-reader, so the state would otherwise bridge an unseen interval).
+chunks of consecutive frames (each scan/image encoded once); the LSTM state and the encodings of
+the scan/image two chunks share are carried from chunk to chunk and reset after a gap (frames
+spanning a radar/IMU gap are dropped by the reader, so the state would otherwise bridge an unseen
+interval).
 """
 from __future__ import annotations
 
@@ -82,15 +83,15 @@ def predict_sequence(model: torch.nn.Module, sequence: BoreasSequence | str,
         from tqdm import tqdm
 
         bar = tqdm(total=len(frames), desc=f"network {ds.sequences[0].name}", unit="frame")
-    state = None
+    state, cache = None, None
     for start, n in chunks:
         if start in run_starts:  # a new run (after a gap): reset the temporal state
-            state = None
+            state, cache = None, None
         batch = _to_device(ds.load_window(0, start, n), device)
         out = model(batch["radar"], batch["camera"], batch["imu"],
                     camera_valid=batch["camera_valid"], radar_valid=batch["radar_valid"],
-                    state=state)
-        state = out.state
+                    state=state, cache=cache)
+        state, cache = out.state, out.cache  # the next chunk starts at this chunk's last scan
         poses.append(out.pose[0].double().cpu().numpy())
         covs.append(out.cov[0].double().cpu().numpy())
         flags.append(out.flags[0].cpu().numpy())

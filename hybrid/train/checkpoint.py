@@ -97,13 +97,23 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     )
 
 
+# Buffers added after the first released checkpoints; absent ones take the model's defaults.
+LEGACY_DEFAULT_BUFFERS = {"pose_head.pose_mean": 0.0, "pose_head.pose_std": 1.0,
+                          "covariance_head.log_var_offset": 0.0}
+
+
 def load_model_state(model: torch.nn.Module, ckpt: Checkpoint, path: str | Path = "") -> None:
     """Load ``ckpt.model_state`` into ``model`` strictly; mismatches become CheckpointError."""
     own = model.state_dict()
-    missing = sorted(set(own) - set(ckpt.model_state))
-    unexpected = sorted(set(ckpt.model_state) - set(own))
-    wrong = sorted(k for k in set(own) & set(ckpt.model_state)
-                   if tuple(own[k].shape) != tuple(ckpt.model_state[k].shape))
+    state = dict(ckpt.model_state)
+    # Checkpoints written before the output normalisation lack its
+    # buffers; their defaults (mean 0, std 1, offset 0) are exactly the old heads.
+    for key, value in LEGACY_DEFAULT_BUFFERS.items():
+        if key in own and key not in state:
+            state[key] = torch.full_like(own[key], value)
+    missing = sorted(set(own) - set(state))
+    unexpected = sorted(set(state) - set(own))
+    wrong = sorted(k for k in set(own) & set(state) if tuple(own[k].shape) != tuple(state[k].shape))
     if missing or unexpected or wrong:
         parts = []
         if missing:
@@ -113,7 +123,7 @@ def load_model_state(model: torch.nn.Module, ckpt: Checkpoint, path: str | Path 
         if wrong:
             k = wrong[0]
             parts.append(f"shape mismatch {len(wrong)} (e.g. {k}: checkpoint "
-                         f"{tuple(ckpt.model_state[k].shape)} vs model {tuple(own[k].shape)})")
+                         f"{tuple(state[k].shape)} vs model {tuple(own[k].shape)})")
         raise CheckpointError(f"checkpoint {path} does not match the model config: "
                               + "; ".join(parts))
-    model.load_state_dict(ckpt.model_state, strict=True)
+    model.load_state_dict(state, strict=True)

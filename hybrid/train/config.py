@@ -12,9 +12,17 @@ class TrainConfig:
     loss_lambda: λ of the loss weights ``w_i = 1 / (|mean_i| + λ std_i)`` (DESIGN §2).
     nll_warmup_epochs: epochs of weighted MSE before the Gaussian NLL of the covariance head
         starts (TLIO-style); ``>= epochs`` trains the pose only.
+    nll_weight: weight of the NLL term after the warm-up.
+    nll_detach_pose: after the warm-up, train the pose with the weighted MSE and the covariance
+        head with the NLL of the detached pose (``network.losses.raci_loss``), instead of
+        replacing the MSE by the NLL.
     aux_radar_weight: weight of the Under-the-Radar SVD loss (0 disables it).
     max_windows_per_epoch: cap on training windows per epoch (0 = all), for CPU budgets.
     device: ``auto`` (CUDA when present), ``cpu`` or ``cuda[:N]``.
+    init_from: checkpoints whose ``init_modules`` weights start this run (empty = random init);
+        staged training, e.g. encoders pretrained by single-sensor runs (an IMU-only run is
+        ~100x cheaper per window than the full model). Each module may come from one of them;
+        modules none has keep their random init; ignored with ``--resume``.
     """
 
     lr: float = 1e-4
@@ -24,6 +32,7 @@ class TrainConfig:
     loss_lambda: float = 1.0
     nll_warmup_epochs: int = 5
     nll_weight: float = 1.0
+    nll_detach_pose: bool = False
     aux_radar_weight: float = 0.1
     weight_decay: float = 0.0
     grad_clip_norm: float = 10.0
@@ -34,13 +43,22 @@ class TrainConfig:
     val_chunk: int = 16  # frames per forward pass when running a validation sequence
     val_max_sequences: int = 0  # validate on the first N sequences of val/ (0 = all)
     log_every: int = 10
+    init_from: tuple[str, ...] = ()
+    init_modules: tuple[str, ...] = ("radar_encoder", "camera_encoder", "imu_encoder")
 
     def __post_init__(self) -> None:
         if not self.lr > 0:
             raise ValueError(f"train.lr must be > 0, got {self.lr}")
+        if not self.nll_weight > 0:
+            raise ValueError(f"train.nll_weight must be > 0, got {self.nll_weight}")
         for name in ("batch_size", "epochs", "val_chunk", "log_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"train.{name} must be >= 1, got {getattr(self, name)}")
+        known = ("radar_encoder", "camera_encoder", "imu_encoder", "fusion", "temporal", "pose_head",
+                 "covariance_head")
+        unknown = [m for m in self.init_modules if m not in known]
+        if unknown:
+            raise ValueError(f"train.init_modules: unknown module(s) {unknown}; expected some of {list(known)}")
         for name in ("nll_warmup_epochs", "max_windows_per_epoch", "num_workers", "threads",
                      "val_max_sequences"):
             if getattr(self, name) < 0:

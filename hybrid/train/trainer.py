@@ -82,6 +82,49 @@ def training_statistics(ds: FrameWindowDataset) -> tuple[np.ndarray, np.ndarray]
     return targets, imu
 
 
+def set_output_normalisation(model: RaciNet, targets: np.ndarray, min_std: float = 1e-4) -> None:
+    """Scale the pose head (and the covariance head's starting point) to the training targets.
+
+    ``min_std`` floors each component's spread (m / rad) so that a training split without motion
+    in some component (a tiny or straight-line set) does not make the head insensitive there.
+    """
+    t = torch.from_numpy(np.asarray(targets, dtype=np.float64))
+    mean = t.mean(0).float()
+    std = t.std(0, correction=0).clamp_min(min_std).float()
+    model.pose_head.set_normalisation(mean, std)
+    model.covariance_head.set_target_std(std)
+
+
+def init_modules_from(model: RaciNet, path: Path, modules: tuple[str, ...]) -> list[str]:
+    """Copy the weights (and buffers) of ``modules`` from the checkpoint at ``path`` into ``model``.
+
+    A module that the model or the checkpoint does not have is skipped; a module present in both
+    with different shapes (another model config) is an error, as is a checkpoint with none of
+    the modules. Returns the names of the modules copied.
+    """
+    ckpt = load_checkpoint(path, map_location="cpu")
+    own = model.state_dict()
+    copied: list[str] = []
+    updates: dict[str, torch.Tensor] = {}
+    for module in modules:
+        keys = [k for k in own if k.startswith(module + ".")]
+        theirs = [k for k in ckpt.model_state if k.startswith(module + ".")]
+        if not keys or not theirs:
+            continue
+        for k in keys:
+            if k not in ckpt.model_state or tuple(ckpt.model_state[k].shape) != tuple(own[k].shape):
+                got = tuple(ckpt.model_state[k].shape) if k in ckpt.model_state else "missing"
+                raise CheckpointError(f"train.init_from {path}: {k} is {got} in the checkpoint, "
+                                      f"{tuple(own[k].shape)} in this model (another {module} config)")
+            updates[k] = ckpt.model_state[k]
+        copied.append(module)
+    if not copied:
+        raise CheckpointError(f"train.init_from {path}: the checkpoint has none of {list(modules)} "
+                              "of this model")
+    model.load_state_dict({**own, **updates}, strict=True)
+    return copied
+
+
 def _radar_aux_target(cfg: Config, target: torch.Tensor) -> torch.Tensor | None:
     """``[t_x, t_y, yaw]`` of the radar-frame target (the SVD pose lives in the radar plane)."""
     if cfg.data.pose_frame.value != "radar":
@@ -162,6 +205,18 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
     model = RaciNet(cfg.model)
     if cfg.model.use_imu:
         model.imu_encoder.fit_normalisation(torch.from_numpy(imu_samples).float())
+    set_output_normalisation(model, targets)
+    if tc.init_from and not resume:
+        source: dict[str, str] = {}
+        for init_path in tc.init_from:
+            for module in init_modules_from(model, Path(init_path), tc.init_modules):
+                if module in source:
+                    raise CheckpointError(f"train.init_from: {module} is in both {source[module]} "
+                                          f"and {init_path}; list it in one checkpoint only "
+                                          "(or narrow train.init_modules)")
+                source[module] = init_path
+        if ctx.is_main:
+            log.info("initialised %s", ", ".join(f"{m} from {p}" for m, p in source.items()))
     model.to(device)
     optimizer = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     start_epoch, history, best_score = 0, [], math.inf
@@ -218,7 +273,8 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
                               cov=out.cov, covariance=cfg.model.covariance,
                               radar_pose_aux=out.radar_pose_aux,
                               radar_target=_radar_aux_target(cfg, b["target"]),
-                              radar_aux_weight=aux_weight)
+                              radar_aux_weight=aux_weight, nll_weight=tc.nll_weight,
+                              nll_detach_pose=tc.nll_detach_pose)
             optimizer.zero_grad(set_to_none=True)
             terms["total"].backward()
             if tc.grad_clip_norm > 0:

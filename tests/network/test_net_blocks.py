@@ -8,7 +8,7 @@ from network.camera_encoder import CameraEncoder
 from network.config import CovarianceMode
 from network.correlation import CorrPyramid
 from network.fusion import ConcatFusion, SoftFusion, TwoStageAttentionFusion
-from network.heads import CovarianceHead
+from network.heads import CovarianceHead, PoseHead
 from network.imu_encoder import ImuEncoder
 from network.temporal import TemporalLSTM
 
@@ -138,3 +138,44 @@ def test_camera_encoder_shapes_and_static_scene(tiny_cfg):
     assert feature.shape == (2, 2, cfg.camera_feature_dim)
     assert flow.shape == (2, 2, 2, cfg.camera_height // 8, cfg.camera_width // 8)
     assert torch.isfinite(flow).all()
+
+
+def test_pose_head_scales_its_output_to_the_training_targets():
+    head = PoseHead(4, 8)
+    h = torch.randn(3, 2, 4, generator=torch.Generator().manual_seed(5))
+    raw = head(h)  # defaults: mean 0, std 1 -> the plain MLP
+    torch.testing.assert_close(raw, head.mlp(h))
+    mean = torch.tensor([2.0, 0.1, 0.0, 0.0, 0.0, 0.01])
+    std = torch.tensor([0.8, 0.1, 0.05, 0.002, 0.004, 0.03])
+    head.set_normalisation(mean, std)
+    torch.testing.assert_close(head(h), mean + std * raw)
+    with torch.no_grad():  # an untrained head with a zero last layer predicts the mean
+        head.mlp[-1].weight.zero_()
+        head.mlp[-1].bias.zero_()
+    torch.testing.assert_close(head(h), mean.expand(3, 2, 6))
+    restored = PoseHead(4, 8)
+    restored.load_state_dict(head.state_dict())
+    torch.testing.assert_close(restored.pose_std, std)
+
+
+@pytest.mark.parametrize("mean, std, match", [
+    (torch.zeros(5), torch.ones(5), r"expected mean and std of shape \(6,\), got \(5,\)"),
+    (torch.zeros(6), torch.tensor([1.0, 1, 1, 0, 1, 1]), "std > 0"),
+    (torch.full((6,), float("nan")), torch.ones(6), "finite"),
+])
+def test_pose_head_rejects_bad_normalisation(mean, std, match):
+    with pytest.raises(ValueError, match="pose normalisation: .*" + match):
+        PoseHead(4, 8).set_normalisation(mean, std)
+
+
+@pytest.mark.parametrize("mode", ["diag", "full"])
+def test_covariance_head_starts_at_the_target_spread(mode):
+    head = CovarianceHead(4, 8, CovarianceMode(mode), -30.0, 4.0)
+    with torch.no_grad():
+        head.mlp[-1].weight.zero_()
+        head.mlp[-1].bias.zero_()
+    std = torch.tensor([0.8, 0.1, 0.05, 0.002, 0.004, 0.03])
+    head.set_target_std(std)
+    log_var, cov = head(torch.randn(2, 3, 4))
+    torch.testing.assert_close(log_var, (2 * torch.log(std)).expand(2, 3, 6))
+    torch.testing.assert_close(torch.diagonal(cov, dim1=-2, dim2=-1), (std ** 2).expand(2, 3, 6))

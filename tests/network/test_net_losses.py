@@ -55,7 +55,9 @@ def test_raci_loss_switches_from_mse_to_nll_and_adds_radar_aux():
     warm = raci_loss(pred, target, w, use_nll=False)
     assert warm["total"] is warm["mse"] and "nll" not in warm
     nll = raci_loss(pred, target, w, use_nll=True, log_var=log_var)
-    assert nll["total"] is nll["nll"]
+    assert torch.equal(nll["total"], nll["nll"])
+    half = raci_loss(pred, target, w, use_nll=True, log_var=log_var, nll_weight=0.5)
+    assert half["total"].item() == pytest.approx(0.5 * nll["nll"].item())
     aux = raci_loss(pred, target, w, use_nll=False, radar_pose_aux=torch.zeros(1, 2, 3),
                     radar_target=torch.tensor([[[1.0, 1.0, 0.0]] * 2]), radar_aux_weight=2.0)
     assert aux["radar_svd"].item() == pytest.approx(1.0)
@@ -89,3 +91,26 @@ def test_nll_needs_its_covariance():
 def test_pose_loss_rejects_shape_mismatch():
     with pytest.raises(ValueError, match=r"expected pred and target of the same shape \(\.\.\., 6\)"):
         weighted_mse(torch.zeros(2, 6), torch.zeros(3, 6), torch.ones(6))
+
+
+def test_detached_nll_trains_the_covariance_and_leaves_the_pose_to_the_mse():
+    g = torch.Generator().manual_seed(1)
+    target = torch.randn(2, 3, 6, generator=g)
+    weights = torch.rand(6, generator=g) + 0.5
+
+    def grads(detach):
+        pose = torch.randn(2, 3, 6, generator=torch.Generator().manual_seed(2)).requires_grad_()
+        log_var = torch.full((2, 3, 6), -3.0, requires_grad=True)
+        terms = raci_loss(pose, target, weights, use_nll=True, log_var=log_var, nll_detach_pose=detach)
+        terms["total"].backward()
+        return pose, log_var, terms
+
+    pose, log_var, terms = grads(detach=True)
+    assert terms["total"].item() == pytest.approx(terms["mse"].item() + terms["nll"].item())
+    # the pose gradient is the weighted MSE's alone: 2 w (pred - target) / (B W)
+    torch.testing.assert_close(pose.grad, 2 * weights * (pose.detach() - target) / 6)
+    # the covariance still gets the NLL gradient ½ (1 - e² / σ²) / (B W)
+    e2 = (pose.detach() - target) ** 2
+    torch.testing.assert_close(log_var.grad, 0.5 * (1 - e2 * torch.exp(torch.tensor(3.0))) / 6)
+    pose_nd, _, _ = grads(detach=False)  # without: the pose gradient is e / σ² (precision-weighted)
+    torch.testing.assert_close(pose_nd.grad, (pose_nd.detach() - target) * torch.exp(torch.tensor(3.0)) / 6)

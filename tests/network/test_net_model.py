@@ -162,6 +162,63 @@ def test_window_equals_streaming_steps(tiny_cfg, make_inputs):
     torch.testing.assert_close(state[0], window.state[0], atol=1e-5, rtol=1e-4)
 
 
+def _count_encoder_calls(net) -> dict[str, int]:
+    calls = {"unet": 0, "fmap": 0}
+
+    def hook(name):
+        return lambda module, inputs, output: calls.__setitem__(name, calls[name] + inputs[0].shape[0])
+
+    net.radar_encoder.unet.register_forward_hook(hook("unet"))
+    net.camera_encoder.feature_encoder.register_forward_hook(hook("fmap"))
+    return calls
+
+
+def _stream(net, x, flags, use_cache):
+    state, cache, poses, covs = None, None, [], []
+    for k in range(len(flags)):
+        out = net.step(x["radar"][:, k:k + 2], x["camera"][:, k:k + 2], x["imu"][:, k],
+                       flags[k], x["radar_valid"][:, k:k + 2], state, cache if use_cache else None)
+        state, cache = out.state, out.cache
+        poses.append(out.pose[:, 0])
+        covs.append(out.cov[:, 0])
+    return torch.stack(poses, 1), torch.stack(covs, 1)
+
+
+def test_streaming_with_the_encoding_cache_equals_the_window(tiny_cfg, make_inputs):
+    """Passing each step's cache to the next gives the window's outputs while every scan goes
+    through the radar UNet and every image through the camera feature encoder once."""
+    cfg = tiny_cfg()
+    net = RaciNet(cfg).eval()
+    x = make_inputs(cfg, batch=2, frames=4, seed=5)
+    x["camera_valid"][0, 2] = False  # an invalid image is cached as invalid, and reused as such
+    calls = _count_encoder_calls(net)
+    with torch.no_grad():
+        window = net(**x)
+        calls.update(unet=0, fmap=0)
+        pose, cov = _stream(net, x, [x["camera_valid"][:, k:k + 2] for k in range(4)], use_cache=True)
+    torch.testing.assert_close(pose, window.pose, atol=1e-5, rtol=1e-4)
+    torch.testing.assert_close(cov, window.cov, atol=1e-5, rtol=1e-4)
+    assert calls == {"unet": 2 * (2 + 3), "fmap": 2 * (2 + 3)}  # batch 2 x (2, then 1 per frame)
+
+
+def test_stream_cache_is_not_used_when_the_validity_changed(tiny_cfg, make_inputs):
+    """Image 2 is valid as frame 1's second image but invalid as frame 2's first (a camera gap
+    found later): its cached map came from other input, so it is encoded again."""
+    cfg = tiny_cfg()
+    net = RaciNet(cfg).eval()
+    x = make_inputs(cfg, batch=2, frames=4, seed=6)
+    flags = [x["camera_valid"][:, k:k + 2].clone() for k in range(4)]
+    flags[2][0, 0] = False
+    calls = _count_encoder_calls(net)
+    with torch.no_grad():
+        reference = _stream(net, x, flags, use_cache=False)
+        calls.update(unet=0, fmap=0)
+        cached = _stream(net, x, flags, use_cache=True)
+    torch.testing.assert_close(cached[0], reference[0], atol=1e-5, rtol=1e-4)
+    torch.testing.assert_close(cached[1], reference[1], atol=1e-5, rtol=1e-4)
+    assert calls == {"unet": 2 * (2 + 3), "fmap": 2 * (2 + 3) + 2}
+
+
 def test_overfits_a_tiny_batch(tiny_cfg, make_inputs):
     cfg = tiny_cfg()
     net = RaciNet(cfg)

@@ -3,6 +3,7 @@ perturbed-ground-truth source (known, correct covariances)."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -117,6 +118,46 @@ def test_evaluate_tables(tiny_dataset, tiny_checkpoint, tmp_path):
     # IMU dead reckoning from the true initial state: open loop only, small drift over 40 m
     imu = res["imu"]["aggregate"]
     assert set(imu) == {"open_loop"} and imu["open_loop"]["ate_m"] < 2.0
+    # evaluations run side by side and merged give the same report as one run
+    import subprocess
+    import sys
+
+    for i, names in enumerate(([tiny_checkpoint.parent.name], ["radar-icp", "imu"])):
+        (tmp_path / f"part{i}").mkdir()
+        (tmp_path / f"part{i}" / "results.json").write_text(json.dumps({n: res[n] for n in names}))
+    merge = [sys.executable, "benchmarks/merge_evaluations.py", str(tmp_path / "merged"),
+             str(tmp_path / "part1"), str(tmp_path / "part0"), "--order", tiny_checkpoint.parent.name]
+    repo = Path(__file__).resolve().parents[2]
+    done = subprocess.run(merge, cwd=repo, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "merged" / "results.md").read_text() == (tmp_path / "ev" / "results.md").read_text()
+    bad = subprocess.run(merge[:3] + [str(tmp_path / "part0"), str(tmp_path / "part0")], cwd=repo,
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "is in more than one part" in bad.stderr
+
+
+def test_mean_motion_baseline(tiny_dataset, tmp_path):
+    """Every frame gets the training split's mean relative pose, its spread as covariance."""
+    from hybrid.config import load_config
+    from hybrid.errors import DataError
+    from hybrid.pipeline.evaluate import mean_motion
+
+    cfg = load_config(None)
+    mean, std = mean_motion(tiny_dataset / "train", cfg)
+    targets = np.concatenate([[f.target for f in build_frames(BoreasSequence(p, cfg.data), cfg.data)]
+                              for p in sorted((tiny_dataset / "train").iterdir()) if p.is_dir()])
+    np.testing.assert_allclose(mean, targets.mean(0))
+    np.testing.assert_allclose(std, targets.std(0))
+    assert mean[0] > 0.5  # the tiny drives move forward ~1 m per radar frame
+    evaluate(["baseline:mean-motion"], tiny_dataset, tmp_path / "ev", split="val", use_gnss=False)
+    res = json.loads((tmp_path / "ev" / "results.json").read_text())["mean-motion"]
+    assert res["aggregate"]["open_loop"]["ate_m"] > 0 and res["aggregate"]["smoothed"]["nees"] > 0
+    empty = tmp_path / "nodata"
+    (empty / "test").mkdir(parents=True)
+    for p in (tiny_dataset / "val").iterdir():
+        (empty / "test" / p.name).symlink_to(p)
+    with pytest.raises(DataError, match=r"baseline:mean-motion: .*nodata/train holds no sequences"):
+        evaluate(["baseline:mean-motion"], empty, tmp_path / "ev2", split="test")
 
 
 def test_unknown_baseline_is_a_clear_error(tiny_dataset, tmp_path):

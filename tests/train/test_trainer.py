@@ -35,6 +35,11 @@ def test_training_writes_checkpoints_and_history(tiny_checkpoint):
     assert (tiny_checkpoint.parent / "best.pt").is_file()
     # IMU normalisation from the training data is part of the state_dict
     assert not torch.allclose(ckpt.model_state["imu_encoder.imu_std"], torch.ones(6))
+    # ... and so is the pose head's output normalisation (training targets' mean and spread)
+    assert ckpt.model_state["pose_head.pose_mean"][0] > 0.1  # the tiny drive moves forward
+    assert torch.all(ckpt.model_state["pose_head.pose_std"] >= 1e-4)
+    torch.testing.assert_close(ckpt.model_state["covariance_head.log_var_offset"],
+                               2 * torch.log(ckpt.model_state["pose_head.pose_std"]))
 
 
 def test_checkpoint_round_trip(tmp_path):
@@ -51,6 +56,27 @@ def test_checkpoint_round_trip(tmp_path):
         assert torch.equal(v, other.state_dict()[k]), k
     assert oct(path.stat().st_mode & 0o777) == "0o644"
     assert not list(tmp_path.glob(".*tmp"))  # atomic: no temp file left behind
+
+
+def test_checkpoint_from_before_the_output_normalisation_loads(tmp_path):
+    """A state_dict without the head buffers (the session-1 checkpoints) loads with the defaults,
+    which are exactly the old heads; any other missing key is still an error."""
+    cfg = tiny_config()
+    model = RaciNet(cfg.model)
+    state = {k: v for k, v in model.state_dict().items()
+             if k not in ("pose_head.pose_mean", "pose_head.pose_std", "covariance_head.log_var_offset")}
+    path = save_checkpoint(tmp_path / "old.pt", config=cfg, model_state=state, epoch=1,
+                           loss_weights=torch.ones(6))
+    other = RaciNet(cfg.model)
+    other.pose_head.set_normalisation(torch.ones(6), torch.full((6,), 2.0))
+    load_model_state(other, load_checkpoint(path), path)
+    assert torch.equal(other.pose_head.pose_mean, torch.zeros(6))
+    assert torch.equal(other.pose_head.pose_std, torch.ones(6))
+    del state["temporal.lstm.weight_ih_l0"]
+    path = save_checkpoint(tmp_path / "broken.pt", config=cfg, model_state=state, epoch=1,
+                           loss_weights=torch.ones(6))
+    with pytest.raises(CheckpointError, match=r"missing 1 \(e.g. temporal.lstm.weight_ih_l0\)"):
+        load_model_state(RaciNet(cfg.model), load_checkpoint(path), path)
 
 
 def test_checkpoint_that_does_not_match_the_config(tmp_path):
@@ -118,3 +144,62 @@ def test_ddp_two_processes_with_torchrun(tmp_path, tiny_dataset):
     hist = ckpt.metrics["history"][0]
     # each rank took half of the 4 windows: 2 x 1 batch of 2
     assert hist["epoch"] == 1 and hist["loss"]["total"] > 0
+
+
+# ---------------------------------------------------------------- staged training (init_from)
+def _saved(tmp_path, name, cfg, seed):
+    torch.manual_seed(seed)
+    model = RaciNet(cfg.model)
+    path = save_checkpoint(tmp_path / name, config=cfg, model_state=model.state_dict(), epoch=1,
+                           loss_weights=torch.ones(6))
+    return model, path
+
+
+def test_init_from_copies_only_the_named_modules(tmp_path):
+    from hybrid.train.trainer import init_modules_from
+
+    imu_cfg = tiny_config(model={"use_radar": False, "use_camera": False})
+    imu_model, imu_path = _saved(tmp_path, "imu.pt", imu_cfg, seed=1)
+    full = RaciNet(tiny_config().model)
+    before = {k: v.clone() for k, v in full.state_dict().items()}
+    copied = init_modules_from(full, imu_path, ("radar_encoder", "camera_encoder", "imu_encoder"))
+    assert copied == ["imu_encoder"]  # the IMU-only checkpoint has no radar/camera encoder
+    after = full.state_dict()
+    for k, v in after.items():
+        if k.startswith("imu_encoder."):
+            assert torch.equal(v, imu_model.state_dict()[k]), k
+        else:
+            assert torch.equal(v, before[k]), k  # fusion, temporal, heads keep their init
+
+
+def test_init_from_errors(tmp_path):
+    from hybrid.train.trainer import init_modules_from
+
+    _, other_path = _saved(tmp_path, "wide.pt", tiny_config(model={"imu_hidden_dim": 12}), seed=1)
+    with pytest.raises(CheckpointError, match=r"wide.pt: imu_encoder.lstm.weight_ih_l0 is \(48, 6\) in the "
+                                              r"checkpoint, \(\d+, 6\) in this model"):
+        init_modules_from(RaciNet(tiny_config().model), other_path, ("imu_encoder",))
+    _, radar_path = _saved(tmp_path, "radar.pt", tiny_config(model={"use_camera": False, "use_imu": False}), 2)
+    with pytest.raises(CheckpointError, match=r"radar.pt: the checkpoint has none of \['imu_encoder'\]"):
+        init_modules_from(RaciNet(tiny_config().model), radar_path, ("imu_encoder",))
+    from hybrid.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"train.init_modules: unknown module\(s\) \['lstm'\]"):
+        tiny_config(train={"init_modules": ["lstm"]})
+
+
+def test_training_starts_from_pretrained_encoders(tmp_path, tiny_dataset):
+    """The real trainer: radar encoder from one checkpoint, IMU encoder from another; a module
+    listed in two checkpoints is refused."""
+    radar_model, radar_path = _saved(tmp_path, "radar.pt", tiny_config(model={"use_camera": False, "use_imu": False}), 3)
+    imu_model, imu_path = _saved(tmp_path, "imu.pt", tiny_config(model={"use_radar": False, "use_camera": False}), 4)
+    cfg = tiny_config(train={"epochs": 1, "lr": 1e-12, "init_from": [str(radar_path), str(imu_path)]})
+    result = train(cfg, tiny_dataset, tmp_path / "staged")
+    state = load_checkpoint(result.last).model_state
+    # lr 1e-12: the trained weights are still the copied ones (to float precision)
+    key = next(k for k in state if k.startswith("radar_encoder.") and k.endswith("weight"))
+    torch.testing.assert_close(state[key], radar_model.state_dict()[key])
+    torch.testing.assert_close(state["imu_encoder.lstm.weight_hh_l0"], imu_model.state_dict()["imu_encoder.lstm.weight_hh_l0"])
+    twice = tiny_config(train={"epochs": 1, "init_from": [str(imu_path), str(imu_path)]})
+    with pytest.raises(CheckpointError, match=r"imu_encoder is in both .*imu.pt and .*imu.pt"):
+        train(twice, tiny_dataset, tmp_path / "twice")
