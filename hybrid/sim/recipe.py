@@ -9,6 +9,8 @@ Recipe format (``configs/sim/*.yaml``)::
         - trajectory: procedural:800      # or boreas-demo:SEQ:START_M:LENGTH_M
           weathers: [sunny, snow]         # one sequence per weather ...
           seed: 10                        # ... with seeds 10, 11, ...
+          same_seed: false                # optional; true: every weather uses seed 10 (the
+                                          # same route and world, only the weather differs)
           strength: 1.0                   # optional (default: sim.strength)
           faults: []                      # optional CLI-style fault specs
       val: [...]
@@ -50,6 +52,7 @@ class RecipeEntry:
     seed: int
     strength: float | None = None
     faults: tuple[str, ...] = ()
+    same_seed: bool = False
 
 
 @dataclass(frozen=True)
@@ -116,7 +119,7 @@ def load_recipe(path: str | Path, base_cfg: SimConfig | None = None) -> Recipe:
                 if weather not in WEATHERS:
                     raise SimulationError(f"{where}: unknown weather {weather!r}; valid: "
                                           f"{', '.join(WEATHERS)}")
-                job = SequenceJob(split, e.trajectory, weather, e.seed + j,
+                job = SequenceJob(split, e.trajectory, weather, e.seed + (0 if e.same_seed else j),
                                   sim.strength if e.strength is None else float(e.strength), e.faults)
                 if job.name in seen:
                     raise SimulationError(f"{where}: sequence {job.name} is already in split "

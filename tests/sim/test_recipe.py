@@ -48,6 +48,25 @@ def test_default_recipe_is_valid_and_covers_every_weather():
     assert not any("2021-09-02" in t for t in train) and all("2021-09-02" in t for t in held_out)
 
 
+def test_weather_sweep_drives_one_route_in_every_weather(tmp_path):
+    from hybrid.constants import WEATHERS
+
+    sweep = load_recipe(REPO / "configs" / "sim" / "weather_sweep.yaml")
+    assert {j.weather for j in sweep.jobs} == set(WEATHERS) and {j.seed for j in sweep.jobs} == {305}
+    study_seeds = {j.seed for j in load_recipe(REPO / "configs" / "sim" / "default.yaml").jobs
+                   if "procedural" in j.trajectory}
+    assert 305 not in study_seeds  # an unseen route
+    # same_seed: the same route and ground truth; only the sensor data differs with the weather
+    tiny = yaml.safe_load(TINY_RECIPE.read_text())
+    recipe = _write(tmp_path, yaml.safe_dump({"sim": tiny.get("sim") or {}, "splits": {"test": [
+        {"trajectory": "procedural:40", "weathers": ["sunny", "snow"], "seed": 7, "same_seed": True}]}}))
+    paths = simulate_recipe(recipe, tmp_path / "out", workers=1, progress=False)["test"]
+    gt = [(p / "applanix" / "gps_post_process.csv").read_text() for p in paths]
+    assert gt[0] == gt[1]
+    radar = [sorted((p / "radar").iterdir())[3].read_bytes() for p in paths]
+    assert radar[0] != radar[1]
+
+
 def _write(tmp_path: Path, text: str) -> Path:
     p = tmp_path / "r.yaml"
     p.write_text(text)
