@@ -103,8 +103,9 @@ class _Model:
             self.name, self.model = kind, None
             self.cfg = load_config(config_path, overrides)
             if kind == "mean-motion":
-                self.motion = mean_motion(train_dir if train_dir is not None else Path("train"),
-                                          self.cfg)
+                if train_dir is None:
+                    raise DataError("baseline:mean-motion needs the training split (train_dir)")
+                self.motion = mean_motion(train_dir, self.cfg)
         else:
             path = Path(spec)
             self.model, self.cfg, _ = load_model(path, device, overrides, config_path)

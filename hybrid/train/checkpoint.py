@@ -97,7 +97,7 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     )
 
 
-# Buffers added after the first released checkpoints; absent ones take the model's defaults.
+# Buffers added after the first released checkpoints; absent ones take these neutral values.
 LEGACY_DEFAULT_BUFFERS = {"pose_head.pose_mean": 0.0, "pose_head.pose_std": 1.0,
                           "covariance_head.log_var_offset": 0.0}
 
@@ -106,8 +106,8 @@ def load_model_state(model: torch.nn.Module, ckpt: Checkpoint, path: str | Path 
     """Load ``ckpt.model_state`` into ``model`` strictly; mismatches become CheckpointError."""
     own = model.state_dict()
     state = dict(ckpt.model_state)
-    # Checkpoints written before the output normalisation lack its
-    # buffers; their defaults (mean 0, std 1, offset 0) are exactly the old heads.
+    # Checkpoints written before the output normalisation lack its buffers; the neutral values
+    # (mean 0, std 1, offset 0) make the heads exactly the old ones.
     for key, value in LEGACY_DEFAULT_BUFFERS.items():
         if key in own and key not in state:
             state[key] = torch.full_like(own[key], value)
