@@ -11,6 +11,7 @@ import torch
 from torch import nn
 
 from network.config import CovarianceMode
+from network.shapes import check_mean_std
 
 POSE_DIM = 6
 N_OFF_DIAG = POSE_DIM * (POSE_DIM - 1) // 2  # 15 strictly-lower Cholesky entries
@@ -37,24 +38,12 @@ class PoseHead(nn.Module):
 
     def set_normalisation(self, mean: torch.Tensor, std: torch.Tensor) -> None:
         """Set the buffers in place. Args: mean, std ``(6,)`` ``[m x3, rad x3]``; std > 0."""
-        mean, std = _check_stats("pose", mean, std, self.pose_mean.dtype)
+        mean, std = check_mean_std("pose", mean, std, POSE_DIM, self.pose_mean.dtype)
         self.pose_mean.copy_(mean)
         self.pose_std.copy_(std)
 
     def forward(self, h: torch.Tensor) -> torch.Tensor:
         return self.pose_mean + self.pose_std * self.mlp(h)
-
-
-def _check_stats(name: str, mean: torch.Tensor, std: torch.Tensor, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
-    mean = torch.as_tensor(mean, dtype=dtype)
-    std = torch.as_tensor(std, dtype=dtype)
-    if mean.shape != (POSE_DIM,) or std.shape != (POSE_DIM,):
-        raise ValueError(f"{name} normalisation: expected mean and std of shape (6,), got "
-                         f"{tuple(mean.shape)} and {tuple(std.shape)}")
-    if not torch.isfinite(mean).all() or not torch.isfinite(std).all() or not (std > 0).all():
-        raise ValueError(f"{name} normalisation: expected finite mean and std > 0, got mean={mean.tolist()}, "
-                         f"std={std.tolist()}")
-    return mean, std
 
 
 class CovarianceHead(nn.Module):
@@ -85,7 +74,7 @@ class CovarianceHead(nn.Module):
 
     def set_target_std(self, std: torch.Tensor) -> None:
         """Offset the log-variances by ``2 log std`` (std ``(6,)`` of the training targets)."""
-        _, std = _check_stats("covariance", torch.zeros(POSE_DIM), std, self.log_var_offset.dtype)
+        _, std = check_mean_std("covariance", torch.zeros(POSE_DIM), std, POSE_DIM, self.log_var_offset.dtype)
         self.log_var_offset.copy_(2.0 * torch.log(std))
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -5,7 +5,7 @@ import torch
 from torch import nn
 
 from network.config import ModelConfig
-from network.shapes import check_shape
+from network.shapes import check_mean_std, check_shape
 
 IMU_CHANNELS = 6  # [acc_b (m/s^2) x3, omega_b (rad/s) x3]
 
@@ -30,13 +30,7 @@ class ImuEncoder(nn.Module):
 
     def set_normalisation(self, mean: torch.Tensor, std: torch.Tensor) -> None:
         """Set the buffers in place. Args: mean, std ``(6,)`` in ``[acc m/s^2, omega rad/s]``."""
-        mean = torch.as_tensor(mean, dtype=self.imu_mean.dtype)
-        std = torch.as_tensor(std, dtype=self.imu_std.dtype)
-        check_shape("imu mean", mean, (IMU_CHANNELS,), "(6,)")
-        check_shape("imu std", std, (IMU_CHANNELS,), "(6,)")
-        if not torch.isfinite(mean).all() or not (std > 0).all() or not torch.isfinite(std).all():
-            raise ValueError(f"imu normalisation: expected finite mean and std > 0, got mean={mean.tolist()}, "
-                             f"std={std.tolist()}")
+        mean, std = check_mean_std("imu", mean, std, IMU_CHANNELS, self.imu_mean.dtype)
         self.imu_mean.copy_(mean)
         self.imu_std.copy_(std)
 

@@ -29,3 +29,17 @@ def check_floating(name: str, x: torch.Tensor) -> None:
     """Raise ``TypeError`` unless ``x`` is a floating-point tensor."""
     if not x.is_floating_point():
         raise TypeError(f"{name}: expected a floating-point tensor, got dtype {x.dtype}")
+
+
+def check_mean_std(name: str, mean, std, size: int, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(mean, std)`` as ``(size,)`` tensors of ``dtype``; ``ValueError`` unless both have that
+    shape, are finite and ``std > 0`` (normalisation statistics of the IMU encoder and the heads)."""
+    mean = torch.as_tensor(mean, dtype=dtype)
+    std = torch.as_tensor(std, dtype=dtype)
+    if mean.shape != (size,) or std.shape != (size,):
+        raise ValueError(f"{name} normalisation: expected mean and std of shape ({size},), got "
+                         f"{tuple(mean.shape)} and {tuple(std.shape)}")
+    if not torch.isfinite(mean).all() or not torch.isfinite(std).all() or not (std > 0).all():
+        raise ValueError(f"{name} normalisation: expected finite mean and std > 0, got mean={mean.tolist()}, "
+                         f"std={std.tolist()}")
+    return mean, std
