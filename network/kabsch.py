@@ -101,3 +101,49 @@ def radar_svd_loss(pose_aux: torch.Tensor, target: torch.Tensor, rot_weight: flo
     eye = torch.eye(2, dtype=rot.dtype, device=rot.device)
     r_err = (rot.transpose(-1, -2) @ rot_gt - eye).abs().mean()
     return t_err + rot_weight * r_err
+
+
+def radar_match_loss(
+    keypoints_m: torch.Tensor,
+    pseudo_m: torch.Tensor,
+    target: torch.Tensor,
+    half_extent_m: float,
+    delta_m: float = 1.0,
+) -> torch.Tensor:
+    """Correspondence supervision of the softmax matcher from the true motion (not in the paper).
+
+    Under the Radar learns its descriptors only through the SVD pose, i.e. through 3 numbers per
+    frame pooled over all matches; this loss tells every keypoint where its match is. With
+    ``T_k_k1`` = ``target`` (``p_k = R p_k1 + t``) the true position in scan k+1 of keypoint
+    ``p_k`` is ``R^T (p_k - t)``; the loss is the Huber distance (``delta_m``, per axis, summed
+    over x and y) of the pseudo-point to it, averaged over the keypoints whose true position is
+    still inside the image (``|x|, |y| < half_extent_m``).
+
+    Args:
+        keypoints_m: ``(..., N, 2)`` keypoints of scan k in the radar frame [m].
+        pseudo_m: ``(..., N, 2)`` their pseudo-points in scan k+1 [m].
+        target: ``(..., 3)`` true ``[t_x, t_y, yaw]`` of ``T_k_k1`` [m, m, rad].
+        half_extent_m: half the side of the radar image [m].
+        delta_m: Huber threshold [m].
+    Returns:
+        scalar (0 when no keypoint stays in view).
+    """
+    if keypoints_m.shape != pseudo_m.shape or keypoints_m.shape[-1] != 2 or keypoints_m.dim() < 2:
+        raise ValueError(
+            f"radar_match_loss: expected keypoints_m and pseudo_m of the same shape (..., N, 2), got "
+            f"{tuple(keypoints_m.shape)} and {tuple(pseudo_m.shape)}"
+        )
+    if target.shape != keypoints_m.shape[:-2] + (3,):
+        raise ValueError(
+            f"radar_match_loss: expected target of shape {tuple(keypoints_m.shape[:-2]) + (3,)}, "
+            f"got {tuple(target.shape)}"
+        )
+    if not half_extent_m > 0 or not delta_m > 0:
+        raise ValueError(f"radar_match_loss: half_extent_m and delta_m must be > 0, got "
+                         f"{half_extent_m} and {delta_m}")
+    rot = yaw_to_matrix(target[..., 2])[..., None, :, :]  # (..., 1, 2, 2)
+    offset = keypoints_m - target[..., None, :2]  # p_k - t
+    true_k1 = (offset[..., None, :] @ rot)[..., 0, :]  # row vector (p_k - t)^T R = (R^T (p_k - t))^T
+    in_view = (true_k1.abs() < half_extent_m).all(-1).to(pseudo_m.dtype)
+    err = torch.nn.functional.huber_loss(pseudo_m, true_k1, reduction="none", delta=delta_m).sum(-1)
+    return (err * in_view).sum() / in_view.sum().clamp(min=1.0)

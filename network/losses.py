@@ -1,4 +1,5 @@
-"""Losses: the paper's weighted MSE, Gaussian NLL for the covariance (TLIO-style), radar SVD loss.
+"""Losses: the paper's weighted MSE, Gaussian NLL for the covariance (TLIO-style), radar SVD loss
+and our radar correspondence loss.
 
 Pose layout everywhere: ``(..., 6)`` ``[x, y, z, roll, pitch, yaw]`` [m, rad].
 
@@ -11,7 +12,7 @@ from __future__ import annotations
 import torch
 
 from network.config import CovarianceMode
-from network.kabsch import radar_svd_loss
+from network.kabsch import radar_match_loss, radar_svd_loss
 from network.shapes import check_shape
 
 POSE_DIM = 6
@@ -102,10 +103,14 @@ def raci_loss(
     radar_aux_weight: float = 0.0,
     nll_weight: float = 1.0,
     nll_detach_pose: bool = False,
+    radar_matches: tuple[torch.Tensor, torch.Tensor] | None = None,
+    radar_half_extent_m: float = 0.0,
+    radar_match_weight: float = 0.0,
 ) -> dict[str, torch.Tensor]:
     """The training objective.
 
-    ``total = (nll_weight * NLL if use_nll else weighted MSE) + radar_aux_weight * radar SVD loss``.
+    ``total = (nll_weight * NLL if use_nll else weighted MSE) + radar_aux_weight * radar SVD loss
+    + radar_match_weight * radar correspondence loss``.
 
     With ``nll_detach_pose`` the NLL sees the pose as a constant, so it trains only the
     covariance head, and the pose keeps the paper's weighted MSE throughout:
@@ -119,8 +124,11 @@ def raci_loss(
         log_var ``(B, W, 6)`` (diag) or cov ``(B, W, 6, 6)`` (full), needed when ``use_nll``.
         radar_pose_aux, radar_target: ``(B, W, 3)`` ``[t_x, t_y, yaw]`` in the radar frame; used when
             ``radar_aux_weight > 0``.
+        radar_matches: ``(keypoints_m, pseudo_m)``, each ``(B, W, N, 2)`` [m] (the network's
+            ``radar_keypoints_m`` / ``radar_pseudo_m``), with ``radar_half_extent_m``; used with
+            ``radar_target`` when ``radar_match_weight > 0`` (:func:`network.kabsch.radar_match_loss`).
     Returns:
-        dict with ``total``, ``mse`` and, when computed, ``nll`` and ``radar_svd``.
+        dict with ``total``, ``mse`` and, when computed, ``nll``, ``radar_svd`` and ``radar_match``.
     """
     terms = {"mse": weighted_mse(pose, target, weights)}
     total = terms["mse"]
@@ -140,5 +148,12 @@ def raci_loss(
             raise ValueError("raci_loss: radar_aux_weight > 0 needs radar_pose_aux and radar_target (B, W, 3)")
         terms["radar_svd"] = radar_svd_loss(radar_pose_aux, radar_target)
         total = total + radar_aux_weight * terms["radar_svd"]
+    if radar_match_weight > 0:
+        if radar_matches is None or radar_target is None:
+            raise ValueError("raci_loss: radar_match_weight > 0 needs radar_matches (keypoints_m, "
+                             "pseudo_m) and radar_target")
+        terms["radar_match"] = radar_match_loss(radar_matches[0], radar_matches[1], radar_target,
+                                                radar_half_extent_m)
+        total = total + radar_match_weight * terms["radar_match"]
     terms["total"] = total
     return terms

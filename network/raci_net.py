@@ -26,6 +26,7 @@ from network.config import FusionMode, MissingCamera, ModelConfig
 from network.fusion import ConcatFusion, SoftFusion, TwoStageAttentionFusion
 from network.heads import CovarianceHead, PoseHead
 from network.imu_encoder import IMU_CHANNELS, ImuEncoder
+from network.kabsch import pixel_to_metres
 from network.radar_encoder import RadarEncoder, RadarEncoding, ScanEncoding
 from network.shapes import check_floating, check_shape
 from network.temporal import TemporalLSTM, TemporalState
@@ -71,6 +72,9 @@ class RaciNetOutput:
     masks: fusion masks, ``(B, W, D_m)`` in [0, 1] (empty for concat fusion).
     radar_pose_aux ``(B, W, 3)``: SVD pose ``[t_x, t_y, yaw]`` of ``T_k_k1`` in the radar frame
         (x forward, y right, yaw about z down) [m, m, rad]; None when the radar is disabled.
+    radar_keypoints_m, radar_pseudo_m ``(B, W, N, 2)``: the keypoints of scan k and their
+        pseudo-points in scan k+1, ``[x, y]`` in the radar frame [m] (the SVD's correspondences;
+        the correspondence loss supervises them); None when the radar is disabled.
     state: temporal LSTM state after the last frame (pass it to the next call).
     flags ``(B, W, 2)``: ``[camera_valid, radar_valid]`` per frame as seen by the fusion.
     cache: encodings of the last scan / image (see :class:`StreamCache`).
@@ -84,6 +88,8 @@ class RaciNetOutput:
     state: TemporalState
     flags: torch.Tensor
     cache: StreamCache | None = None
+    radar_keypoints_m: torch.Tensor | None = None
+    radar_pseudo_m: torch.Tensor | None = None
 
 
 def _cached(entry, cached_valid: torch.Tensor | None, valid_first: torch.Tensor):
@@ -223,10 +229,14 @@ class RaciNet(nn.Module):
         pose = self.pose_head(hidden)
         cov_input = torch.cat(list(masks.values()), dim=-1) if masks else fused
         log_var, cov = self.covariance_head(cov_input)
+        radar = frames.radar
+        to_m = lambda uv: pixel_to_metres(uv, self.cfg.radar_px, self.cfg.radar_res_m)  # noqa: E731
         return RaciNetOutput(
             pose=pose, log_var=log_var, cov=cov, masks=masks,
-            radar_pose_aux=frames.radar.pose_aux if frames.radar is not None else None,
+            radar_pose_aux=radar.pose_aux if radar is not None else None,
             state=state, flags=frames.flags, cache=frames.cache,
+            radar_keypoints_m=to_m(radar.keypoints_uv) if radar is not None else None,
+            radar_pseudo_m=to_m(radar.pseudo_uv) if radar is not None else None,
         )
 
     def step(

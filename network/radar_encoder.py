@@ -19,7 +19,9 @@ Per estimation frame k (scans k and k+1 of the window):
    one FC gives the radar feature.
 
 The rows do not contain the match weights, so the score decoder (and the similarity term) learn
-only through the auxiliary SVD pose loss (``losses.raci_loss(radar_aux_weight > 0)``).
+only through the auxiliary SVD pose loss (``losses.raci_loss(radar_aux_weight > 0)``). The
+optional correspondence loss (``network.kabsch.radar_match_loss``, not in the paper) supervises
+each pseudo-point with its true position instead of only the pooled SVD pose.
 """
 from __future__ import annotations
 

@@ -243,8 +243,13 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
     # The covariance head gets no gradient during the MSE warm-up (and the score decoder none
     # without the auxiliary loss): DDP must be told some parameters may be unused.
     net = DistributedDataParallel(model, find_unused_parameters=True) if ctx.enabled else model
-    aux_weight = tc.aux_radar_weight if (cfg.model.use_radar and
-                                         cfg.data.pose_frame.value == "radar") else 0.0
+    radar_aux = cfg.model.use_radar and cfg.data.pose_frame.value == "radar"
+    aux_weight = tc.aux_radar_weight if radar_aux else 0.0
+    match_weight = tc.aux_radar_match_weight if radar_aux else 0.0
+    if tc.aux_radar_match_weight > 0 and not radar_aux and ctx.is_main:
+        log.warning("train.aux_radar_match_weight is ignored: it needs model.use_radar and "
+                    "data.pose_frame=radar")
+    half_extent_m = 0.5 * cfg.model.radar_px * cfg.model.radar_res_m
     w_dev = weights.to(device)
 
     for epoch in range(start_epoch, tc.epochs):
@@ -274,7 +279,9 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
                               radar_pose_aux=out.radar_pose_aux,
                               radar_target=_radar_aux_target(cfg, b["target"]),
                               radar_aux_weight=aux_weight, nll_weight=tc.nll_weight,
-                              nll_detach_pose=tc.nll_detach_pose)
+                              nll_detach_pose=tc.nll_detach_pose,
+                              radar_matches=(out.radar_keypoints_m, out.radar_pseudo_m),
+                              radar_half_extent_m=half_extent_m, radar_match_weight=match_weight)
             optimizer.zero_grad(set_to_none=True)
             terms["total"].backward()
             if tc.grad_clip_norm > 0:

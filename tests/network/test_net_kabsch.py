@@ -1,4 +1,4 @@
-"""Weighted 2-D Kabsch, radar pixel geometry and the radar SVD loss."""
+"""Weighted 2-D Kabsch, radar pixel geometry, the radar SVD loss and the correspondence loss."""
 from __future__ import annotations
 
 import math
@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from network.kabsch import pixel_to_metres, radar_svd_loss, weighted_kabsch_2d, yaw_to_matrix
+from network.kabsch import (
+    pixel_to_metres, radar_match_loss, radar_svd_loss, weighted_kabsch_2d, yaw_to_matrix,
+)
 
 
 def _svd_kabsch_reference(src: np.ndarray, tgt: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -98,3 +100,36 @@ def test_kabsch_rejects_mismatched_weights():
 def test_radar_svd_loss_rejects_wrong_layout():
     with pytest.raises(ValueError, match=r"expected pose_aux and target of shape \(\.\.\., 3\)"):
         radar_svd_loss(torch.zeros(2, 6), torch.zeros(2, 6))
+
+
+def test_radar_match_loss_known_values():
+    """True position in scan k+1 is R^T (p_k - t); Huber per axis (delta 1 m), summed over x, y."""
+    keypoints = torch.tensor([[[10.0, 5.0], [10.0, 5.0], [10.0, 5.0]]])  # (1, 3, 2)
+    target = torch.tensor([[1.0, 0.0, 0.0]])  # 1 m forward: the point is at (9, 5) in scan k+1
+    exact = torch.tensor([[[9.0, 5.0]] * 3])
+    assert radar_match_loss(keypoints, exact, target, 64.0).item() == pytest.approx(0.0, abs=1e-7)
+    pseudo = torch.tensor([[[9.5, 5.0], [12.0, 5.0], [9.0, 4.0]]])
+    # 0.5 m -> 0.5 * 0.5^2 = 0.125; 3 m -> 3 - 0.5 = 2.5; 1 m -> 0.5
+    assert radar_match_loss(keypoints, pseudo, target, 64.0).item() == pytest.approx((0.125 + 2.5 + 0.5) / 3)
+    # a quarter turn: p_k = R p_k1, so (1, 0) in scan k is (0, -1) in scan k+1
+    turn = torch.tensor([[0.0, 0.0, math.pi / 2]])
+    loss = radar_match_loss(torch.tensor([[[1.0, 0.0]]]), torch.tensor([[[0.0, -1.0]]]), turn, 64.0)
+    assert loss.item() == pytest.approx(0.0, abs=1e-6)
+
+
+def test_radar_match_loss_ignores_points_that_leave_the_image():
+    keypoints = torch.tensor([[[63.0, 0.0], [0.0, 0.0]]])
+    target = torch.tensor([[-2.0, 0.0, 0.0]])  # backward 2 m: (63, 0) moves to (65, 0), outside
+    pseudo = torch.tensor([[[0.0, 0.0], [2.0, 0.0]]])  # first far off (ignored), second exact
+    assert radar_match_loss(keypoints, pseudo, target, 64.0).item() == pytest.approx(0.0, abs=1e-7)
+    gone = torch.tensor([[[63.0, 0.0]]])
+    assert radar_match_loss(gone, torch.zeros(1, 1, 2), target, 64.0).item() == 0.0
+
+
+def test_radar_match_loss_rejects_bad_shapes():
+    with pytest.raises(ValueError, match=r"same shape \(\.\.\., N, 2\), got \(1, 3, 2\) and \(1, 2, 2\)"):
+        radar_match_loss(torch.zeros(1, 3, 2), torch.zeros(1, 2, 2), torch.zeros(1, 3), 64.0)
+    with pytest.raises(ValueError, match=r"expected target of shape \(1, 3\), got \(1, 6\)"):
+        radar_match_loss(torch.zeros(1, 3, 2), torch.zeros(1, 3, 2), torch.zeros(1, 6), 64.0)
+    with pytest.raises(ValueError, match="must be > 0"):
+        radar_match_loss(torch.zeros(1, 3, 2), torch.zeros(1, 3, 2), torch.zeros(1, 3), 0.0)

@@ -62,6 +62,15 @@ def test_raci_loss_switches_from_mse_to_nll_and_adds_radar_aux():
                     radar_target=torch.tensor([[[1.0, 1.0, 0.0]] * 2]), radar_aux_weight=2.0)
     assert aux["radar_svd"].item() == pytest.approx(1.0)
     assert aux["total"].item() == pytest.approx(warm["mse"].item() + 2.0)
+    # correspondence loss: keypoint (10, 0) m, target 1 m forward -> true match (9, 0); pseudo (11, 0)
+    kp = torch.tensor([10.0, 0.0]).expand(1, 2, 1, 2)
+    match = raci_loss(pred, target, w, use_nll=False, radar_target=torch.tensor([[[1.0, 0.0, 0.0]] * 2]),
+                      radar_matches=(kp, kp + 1.0 * torch.tensor([1.0, 0.0])), radar_half_extent_m=64.0,
+                      radar_match_weight=3.0)
+    assert match["radar_match"].item() == pytest.approx(1.5)  # Huber(2 m, delta 1) = 1.5
+    assert match["total"].item() == pytest.approx(warm["mse"].item() + 3.0 * 1.5)
+    with pytest.raises(ValueError, match="radar_match_weight > 0 needs radar_matches"):
+        raci_loss(pred, target, w, use_nll=False, radar_match_weight=1.0)
 
 
 def test_loss_weights_reject_wrong_width():

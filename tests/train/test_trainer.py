@@ -203,3 +203,17 @@ def test_training_starts_from_pretrained_encoders(tmp_path, tiny_dataset):
     twice = tiny_config(train={"epochs": 1, "init_from": [str(imu_path), str(imu_path)]})
     with pytest.raises(CheckpointError, match=r"imu_encoder is in both .*imu.pt and .*imu.pt"):
         train(twice, tiny_dataset, tmp_path / "twice")
+
+
+def test_training_with_the_radar_correspondence_loss(tmp_path, tiny_dataset):
+    """train.aux_radar_match_weight adds the correspondence term to the objective (logged per
+    epoch); 0 (the paper's objective, the default) leaves it out; negative weights are refused."""
+    cfg = tiny_config(train={"epochs": 1, "aux_radar_match_weight": 0.5})
+    history = train(cfg, tiny_dataset, tmp_path / "match").history
+    assert history[0]["loss"]["radar_match"] > 0
+    plain = train(tiny_config(train={"epochs": 1}), tiny_dataset, tmp_path / "plain").history
+    assert "radar_match" not in plain[0]["loss"]
+    from hybrid.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="train.aux_radar_match_weight must be >= 0, got -1"):
+        tiny_config(train={"aux_radar_match_weight": -1})
