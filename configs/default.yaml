@@ -49,6 +49,8 @@ train: {}  # hybrid/train/config.py TrainConfig: paper defaults (Adam 1e-4, batc
   # MSE warm-up 5 epochs then Gaussian NLL); CPU budgets cap train.max_windows_per_epoch.
   # Staged training: train.init_from=[runs/imu/best.pt] starts the encoders (train.init_modules)
   # from single-sensor runs; docs/RESULTS.md lists the recipes that were measured.
+  # train.aux_radar_match_weight=1.0 adds the radar correspondence loss (not in the paper; the
+  # matcher learns from it on CPU budgets where the SVD loss alone taught it nothing).
 graph:  # factor graph (graphs/config.py GraphConfig; defaults shown)
   # IMU noise, datasheet units (automotive MEMS, Bosch BMI088 class)
   accel_noise_density: 2.0e-3       # m/s^2/sqrt(Hz)
