@@ -103,6 +103,20 @@ def radar_svd_loss(pose_aux: torch.Tensor, target: torch.Tensor, rot_weight: flo
     return t_err + rot_weight * r_err
 
 
+def position_in_next_scan(points_m: torch.Tensor, motion: torch.Tensor) -> torch.Tensor:
+    """Where points of scan k lie in scan k+1, given ``T_k_k1`` (``p_k = R p_k1 + t``).
+
+    Args:
+        points_m: ``(..., N, 2)`` points in the radar frame of scan k [m].
+        motion: ``(..., 3)`` ``[t_x, t_y, yaw]`` of ``T_k_k1`` [m, m, rad].
+    Returns:
+        ``(..., N, 2)`` ``R^T (p_k - t)`` [m].
+    """
+    rot = yaw_to_matrix(motion[..., 2])[..., None, :, :]  # (..., 1, 2, 2)
+    offset = points_m - motion[..., None, :2]  # p_k - t
+    return (offset[..., None, :] @ rot)[..., 0, :]  # row vector (p_k - t)^T R = (R^T (p_k - t))^T
+
+
 def radar_match_loss(
     keypoints_m: torch.Tensor,
     pseudo_m: torch.Tensor,
@@ -141,9 +155,7 @@ def radar_match_loss(
     if not half_extent_m > 0 or not delta_m > 0:
         raise ValueError(f"radar_match_loss: half_extent_m and delta_m must be > 0, got "
                          f"{half_extent_m} and {delta_m}")
-    rot = yaw_to_matrix(target[..., 2])[..., None, :, :]  # (..., 1, 2, 2)
-    offset = keypoints_m - target[..., None, :2]  # p_k - t
-    true_k1 = (offset[..., None, :] @ rot)[..., 0, :]  # row vector (p_k - t)^T R = (R^T (p_k - t))^T
+    true_k1 = position_in_next_scan(keypoints_m, target)
     in_view = (true_k1.abs() < half_extent_m).all(-1).to(pseudo_m.dtype)
     err = torch.nn.functional.huber_loss(pseudo_m, true_k1, reduction="none", delta=delta_m).sum(-1)
     return (err * in_view).sum() / in_view.sum().clamp(min=1.0)
