@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from hybrid.data.dataset import FrameWindowDataset, collate  # noqa: E402
 from hybrid.errors import HybridError  # noqa: E402
 from hybrid.pipeline.inference import load_model  # noqa: E402
-from network.kabsch import pixel_to_metres, position_in_next_scan  # noqa: E402
+from network.kabsch import position_in_next_scan  # noqa: E402
 
 
 def match_quality(checkpoint: Path, data: Path, split: str, n_sequences: int, n_windows: int
@@ -56,11 +56,9 @@ def match_quality(checkpoint: Path, data: Path, split: str, n_sequences: int, n_
         for start in range(0, len(idx), 4):
             b = collate([ds[int(i)] for i in idx[start:start + 4]])
             enc = model.radar_encoder(b["radar"])
-            kp_m = pixel_to_metres(enc.keypoints_uv, cfg.model.radar_px, cfg.model.radar_res_m)
-            pseudo_m = pixel_to_metres(enc.pseudo_uv, cfg.model.radar_px, cfg.model.radar_res_m)
             truth = b["target"][..., [0, 1, 5]]  # (B, W, 3)
-            true_k1 = position_in_next_scan(kp_m, truth)
-            dist = (pseudo_m - true_k1).norm(dim=-1)  # (B, W, N)
+            true_k1 = position_in_next_scan(enc.keypoints_m, truth)
+            dist = (enc.pseudo_m - true_k1).norm(dim=-1)  # (B, W, N)
             in_view = (true_k1.abs() < half_m).all(-1)
             weights = enc.match_weights  # (B, W, N)
             top = weights >= weights.quantile(0.75, dim=-1, keepdim=True)

@@ -26,7 +26,6 @@ from network.config import FusionMode, MissingCamera, ModelConfig
 from network.fusion import ConcatFusion, SoftFusion, TwoStageAttentionFusion
 from network.heads import CovarianceHead, PoseHead
 from network.imu_encoder import IMU_CHANNELS, ImuEncoder
-from network.kabsch import pixel_to_metres
 from network.radar_encoder import RadarEncoder, RadarEncoding, ScanEncoding
 from network.shapes import check_floating, check_shape
 from network.temporal import TemporalLSTM, TemporalState
@@ -230,13 +229,12 @@ class RaciNet(nn.Module):
         cov_input = torch.cat(list(masks.values()), dim=-1) if masks else fused
         log_var, cov = self.covariance_head(cov_input)
         radar = frames.radar
-        to_m = lambda uv: pixel_to_metres(uv, self.cfg.radar_px, self.cfg.radar_res_m)  # noqa: E731
         return RaciNetOutput(
             pose=pose, log_var=log_var, cov=cov, masks=masks,
             radar_pose_aux=radar.pose_aux if radar is not None else None,
             state=state, flags=frames.flags, cache=frames.cache,
-            radar_keypoints_m=to_m(radar.keypoints_uv) if radar is not None else None,
-            radar_pseudo_m=to_m(radar.pseudo_uv) if radar is not None else None,
+            radar_keypoints_m=radar.keypoints_m if radar is not None else None,
+            radar_pseudo_m=radar.pseudo_m if radar is not None else None,
         )
 
     def step(

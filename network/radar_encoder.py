@@ -129,6 +129,8 @@ class RadarEncoding:
     pose_aux: torch.Tensor  # (B, W, 3) [t_x, t_y, yaw] of T_k_k1 in the radar frame [m, m, rad]
     keypoints_uv: torch.Tensor  # (B, W, N, 2) keypoints of scan k [px]
     pseudo_uv: torch.Tensor  # (B, W, N, 2) their matches in scan k+1 [px]
+    keypoints_m: torch.Tensor  # (B, W, N, 2) the keypoints in the radar frame [m]
+    pseudo_m: torch.Tensor  # (B, W, N, 2) the matches in the radar frame [m]
     match_weights: torch.Tensor  # (B, W, N)
     last_scan: ScanEncoding  # encoding of scan W (batch B), to pass as ``first`` of the next window
 
@@ -219,6 +221,8 @@ class RadarEncoder(nn.Module):
             pose_aux=pose_aux.reshape(batch, n_frames, 3),
             keypoints_uv=kp_uv.reshape(batch, n_frames, n_kp, 2),
             pseudo_uv=pseudo_uv.reshape(batch, n_frames, n_kp, 2),
+            keypoints_m=kp_m.reshape(batch, n_frames, n_kp, 2),
+            pseudo_m=pseudo_m.reshape(batch, n_frames, n_kp, 2),
             match_weights=weights.reshape(batch, n_frames, n_kp),
             last_scan=ScanEncoding(*(last(x) for x in enc.fields())),
         )
