@@ -115,6 +115,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         use_gnss=not args.no_gnss,
         overrides=tuple(args.overrides),
         config_path=args.config,
+        plots=not args.no_plots,
+        cache_dir=args.cache,
     )
     print(tables)
     return 0
@@ -219,6 +221,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split", default="test", help="split folder under --data (if present)")
     p.add_argument("--out", type=Path, required=True, help="output folder for tables")
     p.add_argument("--no-gnss", action="store_true", help="skip the smoothed+GNSS trajectory")
+    p.add_argument("--no-plots", action="store_true", help="skip the per-sequence plots")
+    p.add_argument("--cache", type=Path, default=None, metavar="DIR",
+                   help="keep each model's relative poses per sequence in DIR and reuse them "
+                        "while checkpoint, data/model settings and frames match (sweep graph "
+                        "settings with -o graph.* without rerunning the network)")
     _add_config_args(p)
     p.set_defaults(func=cmd_evaluate)
     return parser

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from hybrid.config import Config, load_config
+from hybrid.config import Config, config_to_dict, load_config
 from hybrid.data.sequence import BoreasSequence, find_sequences
 from hybrid.errors import DataError
 from hybrid.geometry import inverse
@@ -34,7 +34,8 @@ from hybrid.pipeline.inference import load_model, predict_sequence, resolve_devi
 from hybrid.pipeline.run_sequence import _write_text_atomic
 from hybrid.pipeline.smoothing import (GnssOptions, pose_errors, pose_nees, smooth,
                                        trajectory_metrics)
-from hybrid.pipeline.sources import RelativePoses
+from hybrid.pipeline.sources import (RelativePoses, load_relative_poses, save_relative_poses,
+                                     source_id)
 from hybrid.report import markdown_table
 
 log = logging.getLogger(__name__)
@@ -111,6 +112,40 @@ class _Model:
             self.model, self.cfg, _ = load_model(path, device, overrides, config_path)
             self.name = path.parent.name if path.stem in ("best", "last") else path.stem
         self.device = device
+        self.checkpoint = None if self.model is None else Path(spec)
+        self._source: str | None = None
+
+    @property
+    def cacheable(self) -> bool:
+        """Whether the relative poses are worth caching (the network and ICP; not the others)."""
+        return self.model is not None or self.name == "radar-icp"
+
+    def source(self) -> str:
+        """Cache key: the checkpoint's bytes and the settings that shape its input/output."""
+        if self._source is None:
+            settings = {"model": self.spec if self.model is None else None,
+                        "data": config_to_dict(self.cfg)["data"],
+                        "network": config_to_dict(self.cfg)["model"],
+                        "chunk": self.cfg.train.val_chunk}
+            self._source = source_id(self.checkpoint, settings)
+        return self._source
+
+    def cached_relative_poses(self, seq: BoreasSequence, cache_dir: Path | None) -> RelativePoses:
+        """:meth:`relative_poses`, read from / written to ``cache_dir/<model>/<sequence>.npz``."""
+        if cache_dir is None or not self.cacheable:
+            return self.relative_poses(seq)
+        from hybrid.data.frames import build_frames
+
+        path = Path(cache_dir) / self.name / f"{seq.name}.npz"
+        rel, why = load_relative_poses(path, build_frames(seq, self.cfg.data), self.source())
+        if rel is not None:
+            log.info("%s: %s relative poses from %s", seq.name, self.name, path)
+            return rel
+        if path.exists():
+            log.info("%s: recomputing %s (%s)", seq.name, path, why)
+        rel = self.relative_poses(seq)
+        save_relative_poses(path, rel, self.source())
+        return rel
 
     def relative_poses(self, seq: BoreasSequence) -> RelativePoses:
         if self.name == "mean-motion" and self.model is None:
@@ -129,13 +164,14 @@ class _Model:
 
 
 def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str = "batch",
-                      plot_dir: Path | None = None) -> dict[str, Any]:
+                      plot_dir: Path | None = None, cache_dir: Path | None = None) -> dict[str, Any]:
     """Metrics of one model on one sequence for each trajectory kind; with ``plot_dir``, also
-    ``<sequence>_trajectories.png`` and (network models) ``<sequence>_masks.png`` there."""
+    ``<sequence>_trajectories.png`` and (network models) ``<sequence>_masks.png`` there; with
+    ``cache_dir``, the relative poses are cached there (see :meth:`_Model.cached_relative_poses`)."""
     seq = BoreasSequence(seq_path, model.cfg.data)
     if model.name == "imu":
         return _evaluate_imu_only(seq, model.cfg)
-    rel = model.relative_poses(seq)
+    rel = model.cached_relative_poses(seq, cache_dir)
     runs = {"smoothed": smooth(seq, rel, model.cfg.data, model.cfg.graph, mode)}
     if use_gnss:
         runs["smoothed_gnss"] = smooth(seq, rel, model.cfg.data, model.cfg.graph, mode,
@@ -267,9 +303,14 @@ def format_results(results: dict[str, dict[str, Any]]) -> tuple[str, dict[str, s
 def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str | Path,
              split: str = "test", use_gnss: bool = True, overrides: tuple[str, ...] = (),
              config_path: str | Path | None = None, device: str | None = None,
-             mode: str = "batch", plots: bool = True) -> str:
+             mode: str = "batch", plots: bool = True, cache_dir: str | Path | None = None) -> str:
     """Evaluate every model on every sequence of ``data_dir/split`` (or ``data_dir``); with
-    ``plots``, per-sequence trajectory and attention-mask plots go to ``OUT/plots/<model>/``."""
+    ``plots``, per-sequence trajectory and attention-mask plots go to ``OUT/plots/<model>/``.
+
+    With ``cache_dir``, each model's relative poses per sequence are kept in
+    ``cache_dir/<model>/<sequence>.npz`` and reused while the checkpoint, the data/model settings
+    and the frames are the same: a rerun with other graph settings (``-o graph.…``) then costs
+    only the factor graph."""
     data_dir = Path(data_dir)
     root = data_dir / split if (data_dir / split).is_dir() else data_dir
     seqs = find_sequences(root)
@@ -282,7 +323,7 @@ def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str |
     for spec in checkpoints:
         model = _Model(str(spec), overrides, config_path, dev, train_dir=data_dir / "train")
         plot_dir = Path(out_dir) / "plots" / model.name if plots else None
-        per_seq = [evaluate_sequence(model, p, use_gnss, mode, plot_dir)
+        per_seq = [evaluate_sequence(model, p, use_gnss, mode, plot_dir, cache_dir)
                    for p in tqdm(seqs, desc=f"evaluate {model.name}", unit="seq", disable=None)]
         name = model.name
         while name in results:

@@ -49,3 +49,76 @@ def perturbed_ground_truth(frames: list[EstimationFrame], sigmas_t_r: np.ndarray
     pose = pose + rng.normal(0.0, 1.0, pose.shape) * sig
     cov = np.broadcast_to(np.diag(sig**2), (len(frames), 6, 6)).copy()
     return RelativePoses(frames=frames, pose=pose, cov=cov, masks={})
+
+
+# --- cache of a model's relative poses ---------------------------------------------------------
+# The network is the slow part of an evaluation (minutes per kilometre on a CPU); the factor
+# graph takes seconds. Caching each sequence's relative poses lets graph settings (-o graph.*)
+# be swept on the same network outputs. A cache file is keyed by a source id (the checkpoint's
+# bytes and the data/model settings that shape its input) and by the frames' stamps, so a stale
+# file is recomputed, never reused.
+
+CACHE_FORMAT = 1
+
+
+def source_id(checkpoint: Path | None, settings: dict) -> str:
+    """SHA-256 of a checkpoint file's bytes (if any) and of the JSON of ``settings``."""
+    import hashlib
+    import json
+
+    h = hashlib.sha256()
+    if checkpoint is not None:
+        with open(checkpoint, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    h.update(json.dumps(settings, sort_keys=True, default=str).encode())
+    return h.hexdigest()
+
+
+def _stamps(frames: list[EstimationFrame]) -> np.ndarray:
+    return np.array([[f.t0_us, f.t1_us] for f in frames], dtype=np.int64).reshape(-1, 2)
+
+
+def save_relative_poses(path: Path, rel: RelativePoses, source: str) -> None:
+    """Write ``rel`` (without its frames, which are rebuilt from the sequence) to ``path``
+    (``.npz``), atomically."""
+    import io
+
+    from hybrid.data.fileio import write_bytes_atomic
+
+    arrays = {"format": np.array(CACHE_FORMAT), "source": np.array(source),
+              "stamps_us": _stamps(rel.frames), "pose": rel.pose, "cov": rel.cov}
+    if rel.flags is not None:
+        arrays["flags"] = rel.flags
+    arrays.update({f"mask_{name}": m for name, m in rel.masks.items()})
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_bytes_atomic(path, buf.getvalue())
+
+
+def load_relative_poses(path: Path, frames: list[EstimationFrame], source: str
+                        ) -> tuple[RelativePoses | None, str]:
+    """The cached relative poses in ``path`` if they are of ``source`` for exactly ``frames``;
+    otherwise ``(None, why)`` (missing, other format, other source, other frames, unreadable)."""
+    import zipfile
+
+    if not path.is_file():
+        return None, "no cache file"
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if int(z["format"]) != CACHE_FORMAT:
+                return None, f"cache format {int(z['format'])}, expected {CACHE_FORMAT}"
+            if str(z["source"]) != source:
+                return None, "made by another checkpoint or other data/model settings"
+            if not np.array_equal(z["stamps_us"], _stamps(frames)):
+                return None, "made for other frames"
+            n = len(frames)
+            pose, cov = np.asarray(z["pose"], float), np.asarray(z["cov"], float)
+            if pose.shape != (n, 6) or cov.shape != (n, 6, 6):
+                return None, f"pose/cov of shape {pose.shape}/{cov.shape}, expected ({n}, 6)/({n}, 6, 6)"
+            flags = np.asarray(z["flags"]) if "flags" in z.files else None
+            masks = {k[len("mask_"):]: np.asarray(z[k]) for k in z.files if k.startswith("mask_")}
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:  # truncated/foreign
+        return None, f"unreadable ({err})"
+    return RelativePoses(frames=frames, pose=pose, cov=cov, masks=masks, flags=flags), ""

@@ -165,3 +165,62 @@ def test_unknown_baseline_is_a_clear_error(tiny_dataset, tmp_path):
 
     with pytest.raises(DataError, match="unknown baseline 'baseline:lidar'"):
         evaluate(["baseline:lidar"], tiny_dataset, tmp_path / "ev", split="val")
+
+
+def test_evaluate_cache_reuses_network_outputs(tiny_dataset, tiny_checkpoint, tmp_path, monkeypatch):
+    """--cache: a rerun (also with other graph settings) reads the relative poses instead of
+    running the network, and gives the same tables."""
+    import shutil
+
+    import hybrid.pipeline.evaluate as ev
+
+    ckpt = tmp_path / "tinynet" / "best.pt"
+    ckpt.parent.mkdir()
+    shutil.copy(tiny_checkpoint, ckpt)
+    cache = tmp_path / "cache"
+    first = evaluate([ckpt], tiny_dataset, tmp_path / "ev1", split="val", use_gnss=False,
+                     plots=False, cache_dir=cache)
+    files = sorted((cache / "tinynet").glob("*.npz"))
+    assert len(files) == len(list((tiny_dataset / "val").iterdir())) > 0
+
+    def no_network(*args, **kwargs):
+        raise AssertionError("the network ran although its outputs were cached")
+
+    monkeypatch.setattr(ev, "predict_sequence", no_network)
+    assert evaluate([ckpt], tiny_dataset, tmp_path / "ev2", split="val", use_gnss=False,
+                    plots=False, cache_dir=cache) == first
+    inflated = evaluate([ckpt], tiny_dataset, tmp_path / "ev3", split="val", use_gnss=False,
+                        plots=False, cache_dir=cache, overrides=("graph.learned_cov_scale=100",))
+    nees = [json.loads((tmp_path / d / "results.json").read_text())["tinynet"]["aggregate"]
+            ["smoothed"]["nees"] for d in ("ev1", "ev3")]
+    assert inflated != first and nees[1] < nees[0]  # wider factors, smaller NEES
+    # a truncated cache file is recomputed (here: by the network, which is switched off)
+    files[0].write_bytes(files[0].read_bytes()[:100])
+    with pytest.raises(AssertionError, match="the network ran"):
+        evaluate([ckpt], tiny_dataset, tmp_path / "ev4", split="val", use_gnss=False,
+                 plots=False, cache_dir=cache)
+
+
+def test_relative_pose_cache_round_trip_and_keys(tiny_dataset, tmp_path):
+    from hybrid.config import load_config
+    from hybrid.pipeline.sources import load_relative_poses, save_relative_poses, source_id
+
+    cfg = load_config(None)
+    seq = BoreasSequence(sorted((tiny_dataset / "val").iterdir())[0], cfg.data)
+    frames = build_frames(seq, cfg.data)
+    rel = perturbed_ground_truth(frames, np.array([0.1, 0.1, 0.1, 0.01, 0.01, 0.01]), seed=3)
+    src = source_id(None, {"data": "a"})
+    assert src != source_id(None, {"data": "b"}) and len(src) == 64
+    path = tmp_path / "c" / "seq.npz"
+    save_relative_poses(path, rel, src)
+    back, why = load_relative_poses(path, frames, src)
+    assert why == "" and back.frames is frames and back.flags is None and back.masks == {}
+    np.testing.assert_array_equal(back.pose, rel.pose)
+    np.testing.assert_array_equal(back.cov, rel.cov)
+    assert load_relative_poses(path, frames, source_id(None, {"data": "b"}))[1].startswith(
+        "made by another checkpoint")
+    assert load_relative_poses(path, frames[1:], src)[1] == "made for other frames"
+    assert load_relative_poses(tmp_path / "none.npz", frames, src) == (None, "no cache file")
+    path.write_bytes(b"not a zip")
+    rel2, why = load_relative_poses(path, frames, src)
+    assert rel2 is None and why.startswith("unreadable")

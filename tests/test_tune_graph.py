@@ -1,0 +1,38 @@
+"""benchmarks/tune_graph.py on the tiny checkpoint: one network pass, a table per combination,
+the best overrides, clear errors."""
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _run(*args) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "benchmarks/tune_graph.py", *map(str, args)], cwd=REPO,
+                          capture_output=True, text=True, env={"OMP_NUM_THREADS": "1", "PATH": ""})
+
+
+def test_tune_graph_sweeps_on_cached_outputs(long_tiny_sequence, tiny_checkpoint, tmp_path):
+    out = tmp_path / "tune"
+    run = _run(tiny_checkpoint, "--data", long_tiny_sequence.parent, "--out", out,
+               "--scales", 1, 100, "--kernels", "none", "cauchy")
+    assert run.returncode == 0, run.stderr
+    rows = list(csv.DictReader((out / "tuning.csv").open()))
+    assert [(float(r["cov scale"]), r["kernel"]) for r in rows] == [
+        (1.0, "none"), (1.0, "cauchy"), (100.0, "none"), (100.0, "cauchy")]
+    # the same network outputs for every combination; wider factors lower the NEES
+    assert len({r["open t_err [%]"] for r in rows}) == 1
+    assert float(rows[2]["NEES smoothed"]) < float(rows[0]["NEES smoothed"])
+    assert len(list((out / "cache").rglob("*.npz"))) == 1
+    assert "best by smoothed t_err: -o graph.learned_cov_scale=" in run.stdout
+    assert (out / "tuning.md").read_text().startswith("# Graph tuning")
+
+
+def test_tune_graph_errors(tmp_path, tiny_dataset):
+    run = _run(tmp_path / "none.pt", "--data", tiny_dataset, "--out", tmp_path / "t")
+    assert run.returncode == 2 and "none.pt: no such checkpoint" in run.stderr
+    run = _run(tmp_path / "none.pt", "--data", tiny_dataset, "--out", tmp_path / "t", "--scales", "0")
+    assert run.returncode == 2 and "--scales must be > 0" in run.stderr
