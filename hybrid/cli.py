@@ -117,6 +117,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         config_path=args.config,
         plots=not args.no_plots,
         cache_dir=args.cache,
+        mode=args.mode,
     )
     print(tables)
     return 0
@@ -222,6 +223,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="output folder for tables")
     p.add_argument("--no-gnss", action="store_true", help="skip the smoothed+GNSS trajectory")
     p.add_argument("--no-plots", action="store_true", help="skip the per-sequence plots")
+    p.add_argument("--mode", choices=("batch", "incremental"), default="batch",
+                   help="batch Levenberg-Marquardt or incremental ISAM2 smoothing")
     p.add_argument("--cache", type=Path, default=None, metavar="DIR",
                    help="keep each model's relative poses per sequence in DIR and reuse them "
                         "while checkpoint, data/model settings and frames match (sweep graph "

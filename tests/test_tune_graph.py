@@ -17,11 +17,11 @@ def _run(*args) -> subprocess.CompletedProcess:
 
 def test_tune_graph_sweeps_on_cached_outputs(long_tiny_sequence, tiny_checkpoint, tmp_path):
     out = tmp_path / "tune"
-    run = _run(tiny_checkpoint, "--data", long_tiny_sequence.parent, "--out", out,
+    run = _run(tiny_checkpoint, "--data", long_tiny_sequence.parent, "--out", out, "--modes", "batch",
                "--scales", 1, 100, "--kernels", "none", "cauchy")
     assert run.returncode == 0, run.stderr
     rows = list(csv.DictReader((out / "tuning.csv").open()))
-    assert [(float(r["cov scale"]), r["kernel"]) for r in rows] == [
+    assert [(float(r["cov scale"]), r["kernel"]) for r in rows] == [  # scale-major order
         (1.0, "none"), (1.0, "cauchy"), (100.0, "none"), (100.0, "cauchy")]
     # the same network outputs for every combination; wider factors lower the NEES
     assert len({r["open t_err [%]"] for r in rows}) == 1
