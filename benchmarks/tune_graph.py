@@ -2,12 +2,12 @@
 
     python benchmarks/tune_graph.py CKPT --data /work/data/sim --split val --out /tmp/tune \
         [--scales 1 10 100 1000] [--kernels none huber cauchy] [--floors-m 0 0.1] \
-        [--modes batch incremental]
+        [--floors-rad 0 0.005] [--modes batch incremental]
 
 The network is run once per sequence (relative poses cached in ``OUT/cache``); then every
 combination of ``graph.learned_cov_scale`` (a factor on the learned covariances),
-``graph.robust_kernel`` (on the learned factors), ``graph.learned_sigma_floor_trans_m`` and the
-solver (batch Levenberg-Marquardt from the composed relative poses, or incremental ISAM2) is
+``graph.robust_kernel`` (on the learned factors), the sigma floors
+``graph.learned_sigma_floor_trans_m`` / ``graph.learned_sigma_floor_rot_rad`` and the solver (batch Levenberg-Marquardt from the composed relative poses, or incremental ISAM2) is
 smoothed with and without GNSS through ``hybrid evaluate``. Prints (and writes to
 ``OUT/tuning.md`` / ``OUT/tuning.csv``) the mean smoothed t_err, its ratio to the open loop, the
 smoothed+GNSS ATE (mean and worst sequence) and the smoothed NEES per combination, and the
@@ -61,23 +61,26 @@ def main() -> int:
     ap.add_argument("--kernels", nargs="+", default=["none", "huber", "cauchy"])
     ap.add_argument("--floors-m", type=float, nargs="+", default=[0.0],
                     help="translation sigma floors [m] added in quadrature")
+    ap.add_argument("--floors-rad", type=float, nargs="+", default=[0.0],
+                    help="rotation sigma floors [rad] added in quadrature")
     ap.add_argument("--modes", nargs="+", default=["batch"], choices=["batch", "incremental"])
     args = ap.parse_args()
-    if any(s <= 0 for s in args.scales) or any(f < 0 for f in args.floors_m):
-        print("error: --scales must be > 0 and --floors-m >= 0", file=sys.stderr)
+    if any(s <= 0 for s in args.scales) or any(f < 0 for f in args.floors_m + args.floors_rad):
+        print("error: --scales must be > 0 and --floors-m / --floors-rad >= 0", file=sys.stderr)
         return 2
     if not args.checkpoint.is_file():
         print(f"error: {args.checkpoint}: no such checkpoint", file=sys.stderr)
         return 2
     rows, best = [], {}
-    header = ["cov scale", "kernel", "floor [m]", "solver", "open t_err [%]", "smoothed t_err [%]",
-              "smoothed / open", "smoothed r_err", "GNSS ATE mean [m]", "GNSS ATE worst [m]",
-              "NEES smoothed", "NEES GNSS"]
-    for scale, kernel, floor, mode in itertools.product(args.scales, args.kernels, args.floors_m,
-                                                        args.modes):
+    header = ["cov scale", "kernel", "floor [m]", "floor [rad]", "solver", "open t_err [%]",
+              "smoothed t_err [%]", "smoothed / open", "smoothed r_err", "GNSS ATE mean [m]",
+              "GNSS ATE worst [m]", "NEES smoothed", "NEES GNSS"]
+    for scale, kernel, floor, floor_rad, mode in itertools.product(
+            args.scales, args.kernels, args.floors_m, args.floors_rad, args.modes):
         overrides = (f"graph.learned_cov_scale={scale}", f"graph.robust_kernel={kernel}",
-                     f"graph.learned_sigma_floor_trans_m={floor}")
-        run_dir = args.out / f"scale{scale:g}_{kernel}_floor{floor:g}_{mode}"
+                     f"graph.learned_sigma_floor_trans_m={floor}",
+                     f"graph.learned_sigma_floor_rot_rad={floor_rad}")
+        run_dir = args.out / f"scale{scale:g}_{kernel}_floor{floor:g}m_{floor_rad:g}rad_{mode}"
         try:
             evaluate([args.checkpoint], args.data, run_dir, split=args.split, use_gnss=True,
                      overrides=overrides, mode=mode, plots=False, cache_dir=args.out / "cache")
@@ -85,11 +88,11 @@ def main() -> int:
             print(f"error: {err}", file=sys.stderr)
             return 2
         s = summarise(json.loads((run_dir / "results.json").read_text()))
-        rows.append([scale, kernel, floor, mode, s["open_t_err"], s["smoothed_t_err"], s["smoothed_ratio"],
+        rows.append([scale, kernel, floor, floor_rad, mode, s["open_t_err"], s["smoothed_t_err"], s["smoothed_ratio"],
                      s["smoothed_r_err"], s["gnss_ate_mean"], s["gnss_ate_worst"], s["nees"],
                      s["gnss_nees"]])
         print(markdown_table(header, rows[-1:]).splitlines()[-1], flush=True)
-        for key, col in (("smoothed", 5), ("smoothed_gnss", 8)):
+        for key, col in (("smoothed", 6), ("smoothed_gnss", 9)):
             if rows[-1][col] is not None and (key not in best or rows[-1][col] < best[key][col]):
                 best[key] = rows[-1]
     lines = [f"# Graph tuning: {args.checkpoint} on {args.data} ({args.split})", "",
@@ -99,7 +102,7 @@ def main() -> int:
             b = best[key]
             lines.append(f"best by {label}: -o graph.learned_cov_scale={b[0]:g} "
                          f"-o graph.robust_kernel={b[1]} -o graph.learned_sigma_floor_trans_m={b[2]:g}"
-                         f" --mode {b[3]}")
+                         f" -o graph.learned_sigma_floor_rot_rad={b[3]:g} --mode {b[4]}")
         else:
             lines.append(f"best by {label}: n/a (no sequence reached the 100 m KITTI segments)")
     md = "\n".join(lines) + "\n"
