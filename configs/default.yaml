@@ -75,6 +75,7 @@ graph:  # factor graph (graphs/config.py GraphConfig; defaults shown)
   learned_sigma_floor_rot_rad: 0.0
   learned_sigma_floor_trans_m: 0.0
   solver: incremental               # batch | incremental
+  batch_init: incremental           # batch LM starts from: incremental (an ISAM2 pass) | composed
   lm_max_iterations: 100
   lm_relative_error_tol: 1.0e-6
   lm_absolute_error_tol: 1.0e-6

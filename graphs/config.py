@@ -33,6 +33,16 @@ class SolverKind(str, enum.Enum):
     INCREMENTAL = "incremental"  # ISAM2 (or fixed-lag ISAM2 when fixed_lag_s > 0)
 
 
+class BatchInit(str, enum.Enum):
+    """Where batch Levenberg-Marquardt starts from."""
+
+    COMPOSED = "composed"  # the relative poses composed from the first state (the open loop)
+    # An ISAM2 pass over the same factors first: each state starts from the previous *estimate*
+    # (already pulled by the IMU and GNSS) composed with its relative pose. A poor network drifts
+    # tens of metres and degrees open loop; LM from there can stop in a wrong minimum.
+    INCREMENTAL = "incremental"
+
+
 @dataclass(frozen=True)
 class GraphConfig:
     """Settings of the GTSAM smoother.
@@ -77,6 +87,7 @@ class GraphConfig:
 
     # --- solver ---
     solver: SolverKind = SolverKind.INCREMENTAL
+    batch_init: BatchInit = BatchInit.INCREMENTAL  # composed when relative poses skip states
     lm_max_iterations: int = 100
     lm_relative_error_tol: float = 1.0e-6
     lm_absolute_error_tol: float = 1.0e-6
@@ -129,7 +140,7 @@ class GraphConfig:
                              f"got {self.isam2_extra_updates}")
         # Enums may arrive as plain strings when built directly (not through the YAML loader).
         for name, kind in (("gnss_attach", GnssAttach), ("robust_kernel", RobustKernel),
-                           ("solver", SolverKind)):
+                           ("solver", SolverKind), ("batch_init", BatchInit)):
             value = getattr(self, name)
             if not isinstance(value, kind):
                 try:

@@ -11,6 +11,7 @@ ISAM2 update) and reporting (``result_from_values``) are separate.
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass
 from typing import Optional, Sequence
@@ -20,7 +21,7 @@ import numpy as np
 from gtsam.symbol_shorthand import B, V, X
 
 from graphs import factors
-from graphs.config import GnssAttach, GraphConfig, SolverKind
+from graphs.config import BatchInit, GnssAttach, GraphConfig, SolverKind
 from graphs.imu import US_PER_S, make_bias, make_preintegration_params, preintegrate
 from graphs.types import (GnssFix, ImuSamples, RelativePoseMeasurement, SmootherResult, StateEstimate,
                           check_finite, check_increasing, check_pose, check_shape)
@@ -320,10 +321,36 @@ class BatchSmoother:
               imu: Optional[ImuSamples], gnss: Sequence[GnssFix], init: InitialState) -> SmootherResult:
         """Build, optimise and report; see :func:`build_graph` for the arguments."""
         graph, values = build_graph(t_us, rel_poses, imu, gnss, init, self.cfg, self.gravity_mps2)
+        if self.cfg.batch_init is BatchInit.INCREMENTAL:
+            values = self._incremental_start(t_us, rel_poses, imu, gnss, init, values)
         result = solve_batch(graph, values, self.cfg)
         t_us = _state_stamps(t_us)
         cov = marginal_pose_covariances(graph, result, t_us.size) if self.cfg.compute_covariances else None
         return result_from_values(t_us, result, imu is not None, cov)
+
+    def _incremental_start(self, t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement],
+                           imu: Optional[ImuSamples], gnss: Sequence[GnssFix], init: InitialState,
+                           composed: gtsam.Values) -> gtsam.Values:
+        """Initial values from an ISAM2 pass over the same measurements; ``composed`` (the
+        open-loop start of :func:`build_graph`) where the incremental route cannot run."""
+        t_us = _state_stamps(t_us)
+        if any(j != i + 1 for (i, j) in _match_relative(t_us, rel_poses)):
+            logger.info("batch_init=incremental: relative poses skip states; starting LM from the "
+                        "composed relative poses")
+            return composed
+        cfg = dataclasses.replace(self.cfg, solver=SolverKind.INCREMENTAL, fixed_lag_s=0.0,
+                                  compute_covariances=False)
+        start = run_smoother(t_us, rel_poses, imu, gnss, init, cfg, self.gravity_mps2)
+        values = gtsam.Values()
+        for k in range(t_us.size):
+            values.insert(X(k), gtsam.Pose3(start.T_w_b[k]))
+            if imu is not None:
+                values.insert(V(k), start.vel_w[k])
+                values.insert(B(k), make_bias(start.bias[k]))
+        if values.size() != composed.size():  # same variables as the graph, or LM cannot start
+            raise ValueError(f"batch_init=incremental: {values.size()} initial values for a graph "
+                             f"with {composed.size()} variables")
+        return values
 
 
 # ----------------------------------------------------------------------------------------------

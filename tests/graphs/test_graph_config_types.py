@@ -26,6 +26,8 @@ def test_unknown_graph_key_is_named():
 def test_bad_enum_value_lists_choices():
     with pytest.raises(ConfigError, match="cauchy"):
         load_config(overrides=["graph.robust_kernel=tukey"])
+    with pytest.raises(ConfigError, match=r"batch_init.*composed"):
+        load_config(overrides=["graph.batch_init=gnss"])
 
 
 def test_negative_sigma_is_a_config_error():

@@ -265,6 +265,11 @@ def test_relative_pose_skipping_a_state_is_used_batch():
                                                      np.eye(6) * 1e-4)]
     res = BatchSmoother(CFG, 0.0).solve(t_us, rel, None, [], InitialState.make(0, np.eye(4)))
     np.testing.assert_allclose(res.T_w_b[:, 0, 3], [0.0, 2.0, 4.5], atol=1e-6)
+    # no ISAM2 pass to start from (it needs consecutive relative poses): the composed start
+    for init in ("incremental", "composed"):
+        cfg = dataclasses.replace(CFG, batch_init=init)
+        res = BatchSmoother(cfg, 0.0).solve(t_us, rel, None, [], InitialState.make(0, np.eye(4)))
+        np.testing.assert_allclose(res.T_w_b[:, 0, 3], [0.0, 2.0, 4.5], atol=1e-6)
 
 
 def test_incremental_route_rejects_a_skipping_relative_pose():

@@ -100,6 +100,26 @@ def test_gnss_pulls_trajectory_within_noise(long_tiny_sequence):
     assert np.sqrt(np.mean(err_open**2)) > 3.0
 
 
+def test_batch_started_from_incremental_pass_escapes_the_open_loop_minimum(long_tiny_sequence):
+    """A source that turns 5 deg too far every frame, claiming 0.6 deg: LM started from its open
+    loop (spinning in circles) stops in a wrong minimum against GNSS; started from an ISAM2 pass
+    it does not. Where the open loop is near the truth both starts reach the same optimum."""
+    cfg = tiny_config()
+    seq = BoreasSequence(long_tiny_sequence, cfg.data)
+    frames = build_frames(seq, cfg.data)
+    rmse = {}
+    for yaw_bias_deg in (1.0, 5.0):
+        rel = perturbed_ground_truth(frames, np.array([0.2, 0.2, 0.2, 0.01, 0.01, 0.01]), seed=1)
+        rel.pose[:, 5] += np.radians(yaw_bias_deg)
+        for init in ("composed", "incremental"):
+            out = smooth(seq, rel, cfg.data, GraphConfig(batch_init=init), "batch",
+                         gnss=GnssOptions(derive=True, rate_hz=1.0, sigma_m=1.5, seed=2))
+            err = np.linalg.norm(out.smoothed.positions - out.ground_truth.positions, axis=1)
+            rmse[yaw_bias_deg, init] = float(np.sqrt(np.mean(err**2)))
+    assert rmse[1.0, "incremental"] == pytest.approx(rmse[1.0, "composed"], abs=0.01)
+    assert rmse[5.0, "composed"] > 20.0 and rmse[5.0, "incremental"] < 0.3 * rmse[5.0, "composed"], rmse
+
+
 def test_evaluate_tables(tiny_dataset, tiny_checkpoint, tmp_path):
     md = evaluate([tiny_checkpoint, "baseline:radar-icp", "baseline:imu"], tiny_dataset, tmp_path / "ev",
                   split="val", use_gnss=True)
