@@ -1,17 +1,16 @@
-"""Tune how the factor graph uses a model's covariances, on a validation split.
+"""Tune how the factor graph uses a model's relative poses, on a validation split.
 
     python benchmarks/tune_graph.py CKPT --data /work/data/sim --split val --out /tmp/tune \
-        [--scales 1 10 100 1000] [--kernels none huber cauchy] [--floors-m 0 0.1] \
-        [--floors-rad 0 0.005] [--modes batch incremental]
+        [--grid graph.learned_cov_scale=1,10,100] [--grid graph.robust_kernel=none,cauchy] \
+        [--grid graph.batch_init=composed,incremental] [--modes batch incremental]
 
 The network is run once per sequence (relative poses cached in ``OUT/cache``); then every
-combination of ``graph.learned_cov_scale`` (a factor on the learned covariances),
-``graph.robust_kernel`` (on the learned factors), the sigma floors
-``graph.learned_sigma_floor_trans_m`` / ``graph.learned_sigma_floor_rot_rad`` and the solver (batch Levenberg-Marquardt from the composed relative poses, or incremental ISAM2) is
-smoothed with and without GNSS through ``hybrid evaluate``. Prints (and writes to
-``OUT/tuning.md`` / ``OUT/tuning.csv``) the mean smoothed t_err, its ratio to the open loop, the
-smoothed+GNSS ATE (mean and worst sequence) and the smoothed NEES per combination, and the
-``-o`` overrides of the best combination for each of the two criteria. Pick on the validation
+combination of the ``--grid`` values (any ``graph.*`` setting: the factor on the learned
+covariances, the robust kernel on the learned factors, sigma floors, the batch start, ...) and
+of the solver is smoothed with and without GNSS through ``hybrid evaluate``. Prints (and writes
+to ``OUT/tuning.md`` / ``OUT/tuning.csv``) the mean smoothed t_err, its ratio to the open loop,
+the smoothed+GNSS ATE (mean and worst sequence) and the NEES per combination, and the overrides
+of the best combination by smoothed t_err and by smoothed+GNSS ATE. Pick on the validation
 split, report on the test split: tuning on the test split would flatter the result.
 """
 from __future__ import annotations
@@ -31,6 +30,24 @@ from hybrid.data.fileio import write_text_atomic  # noqa: E402
 from hybrid.errors import HybridError  # noqa: E402
 from hybrid.pipeline.evaluate import evaluate  # noqa: E402
 from hybrid.report import markdown_table  # noqa: E402
+
+DEFAULT_GRID = ["graph.learned_cov_scale=1,10,100,1000", "graph.robust_kernel=none,cauchy"]
+
+
+def parse_grid(items: list[str]) -> dict[str, list[str]]:
+    """``["graph.key=a,b", ...]`` -> ``{"graph.key": ["a", "b"], ...}``; only ``graph.*`` keys
+    (the cached network outputs do not depend on them)."""
+    grid: dict[str, list[str]] = {}
+    for item in items:
+        key, sep, values = item.partition("=")
+        key = key.strip()
+        vals = [v.strip() for v in values.split(",") if v.strip()]
+        if not sep or not key.startswith("graph.") or not vals:
+            raise ValueError(f"--grid {item!r}: expected graph.KEY=V1[,V2...]")
+        if key in grid:
+            raise ValueError(f"--grid {item!r}: {key} given twice")
+        grid[key] = vals
+    return grid
 
 
 def _mean(xs):
@@ -57,30 +74,29 @@ def main() -> int:
     ap.add_argument("--data", type=Path, required=True, help="dataset root or folder of sequences")
     ap.add_argument("--split", default="val", help="split folder under --data (default: val)")
     ap.add_argument("--out", type=Path, required=True, help="output folder (cache, one folder per run)")
-    ap.add_argument("--scales", type=float, nargs="+", default=[1.0, 10.0, 100.0, 1000.0])
-    ap.add_argument("--kernels", nargs="+", default=["none", "huber", "cauchy"])
-    ap.add_argument("--floors-m", type=float, nargs="+", default=[0.0],
-                    help="translation sigma floors [m] added in quadrature")
-    ap.add_argument("--floors-rad", type=float, nargs="+", default=[0.0],
-                    help="rotation sigma floors [rad] added in quadrature")
+    ap.add_argument("--grid", action="append", default=None, metavar="graph.KEY=V1,V2",
+                    help=f"values of one graph setting to try (repeatable; default: {DEFAULT_GRID})")
     ap.add_argument("--modes", nargs="+", default=["batch"], choices=["batch", "incremental"])
     args = ap.parse_args()
-    if any(s <= 0 for s in args.scales) or any(f < 0 for f in args.floors_m + args.floors_rad):
-        print("error: --scales must be > 0 and --floors-m / --floors-rad >= 0", file=sys.stderr)
+    try:
+        grid = parse_grid(args.grid or DEFAULT_GRID)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
         return 2
     if not args.checkpoint.is_file():
         print(f"error: {args.checkpoint}: no such checkpoint", file=sys.stderr)
         return 2
+    keys = list(grid)
+    header = [k[len("graph."):] for k in keys] + [
+        "solver", "open t_err [%]", "smoothed t_err [%]", "smoothed / open", "smoothed r_err",
+        "GNSS ATE mean [m]", "GNSS ATE worst [m]", "NEES smoothed", "NEES GNSS"]
+    n = len(keys)
     rows, best = [], {}
-    header = ["cov scale", "kernel", "floor [m]", "floor [rad]", "solver", "open t_err [%]",
-              "smoothed t_err [%]", "smoothed / open", "smoothed r_err", "GNSS ATE mean [m]",
-              "GNSS ATE worst [m]", "NEES smoothed", "NEES GNSS"]
-    for scale, kernel, floor, floor_rad, mode in itertools.product(
-            args.scales, args.kernels, args.floors_m, args.floors_rad, args.modes):
-        overrides = (f"graph.learned_cov_scale={scale}", f"graph.robust_kernel={kernel}",
-                     f"graph.learned_sigma_floor_trans_m={floor}",
-                     f"graph.learned_sigma_floor_rot_rad={floor_rad}")
-        run_dir = args.out / f"scale{scale:g}_{kernel}_floor{floor:g}m_{floor_rad:g}rad_{mode}"
+    for combo in itertools.product(*grid.values(), args.modes):
+        values, mode = combo[:n], combo[n]
+        overrides = tuple(f"{k}={v}" for k, v in zip(keys, values))
+        run_dir = args.out / ("_".join(f"{k[len('graph.'):]}-{v}" for k, v in zip(keys, values))
+                              + f"_{mode}")
         try:
             evaluate([args.checkpoint], args.data, run_dir, split=args.split, use_gnss=True,
                      overrides=overrides, mode=mode, plots=False, cache_dir=args.out / "cache")
@@ -88,11 +104,11 @@ def main() -> int:
             print(f"error: {err}", file=sys.stderr)
             return 2
         s = summarise(json.loads((run_dir / "results.json").read_text()))
-        rows.append([scale, kernel, floor, floor_rad, mode, s["open_t_err"], s["smoothed_t_err"], s["smoothed_ratio"],
-                     s["smoothed_r_err"], s["gnss_ate_mean"], s["gnss_ate_worst"], s["nees"],
-                     s["gnss_nees"]])
+        rows.append(list(values) + [mode, s["open_t_err"], s["smoothed_t_err"], s["smoothed_ratio"],
+                                    s["smoothed_r_err"], s["gnss_ate_mean"], s["gnss_ate_worst"],
+                                    s["nees"], s["gnss_nees"]])
         print(markdown_table(header, rows[-1:]).splitlines()[-1], flush=True)
-        for key, col in (("smoothed", 6), ("smoothed_gnss", 9)):
+        for key, col in (("smoothed", n + 2), ("smoothed_gnss", n + 5)):
             if rows[-1][col] is not None and (key not in best or rows[-1][col] < best[key][col]):
                 best[key] = rows[-1]
     lines = [f"# Graph tuning: {args.checkpoint} on {args.data} ({args.split})", "",
@@ -100,9 +116,8 @@ def main() -> int:
     for key, label in (("smoothed", "smoothed t_err"), ("smoothed_gnss", "smoothed+GNSS mean ATE")):
         if key in best:
             b = best[key]
-            lines.append(f"best by {label}: -o graph.learned_cov_scale={b[0]:g} "
-                         f"-o graph.robust_kernel={b[1]} -o graph.learned_sigma_floor_trans_m={b[2]:g}"
-                         f" -o graph.learned_sigma_floor_rot_rad={b[3]:g} --mode {b[4]}")
+            lines.append(f"best by {label}: " + " ".join(f"-o {k}={v}" for k, v in zip(keys, b))
+                         + f" --mode {b[n]}")
         else:
             lines.append(f"best by {label}: n/a (no sequence reached the 100 m KITTI segments)")
     md = "\n".join(lines) + "\n"

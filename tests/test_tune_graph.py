@@ -17,12 +17,13 @@ def _run(*args) -> subprocess.CompletedProcess:
 
 def test_tune_graph_sweeps_on_cached_outputs(long_tiny_sequence, tiny_checkpoint, tmp_path):
     out = tmp_path / "tune"
-    run = _run(tiny_checkpoint, "--data", long_tiny_sequence.parent, "--out", out, "--modes", "batch",
-               "--scales", 1, 100, "--kernels", "none", "cauchy")
+    run = _run(tiny_checkpoint, "--data", long_tiny_sequence.parent, "--out", out,
+               "--grid", "graph.learned_cov_scale=1,100", "--grid", "graph.robust_kernel=none,cauchy")
     assert run.returncode == 0, run.stderr
     rows = list(csv.DictReader((out / "tuning.csv").open()))
-    assert [(float(r["cov scale"]), r["kernel"]) for r in rows] == [  # scale-major order
-        (1.0, "none"), (1.0, "cauchy"), (100.0, "none"), (100.0, "cauchy")]
+    assert [(float(r["learned_cov_scale"]), r["robust_kernel"], r["solver"]) for r in rows] == [
+        (1.0, "none", "batch"), (1.0, "cauchy", "batch"), (100.0, "none", "batch"),
+        (100.0, "cauchy", "batch")]
     # the same network outputs for every combination; wider factors lower the NEES
     assert len({r["open t_err [%]"] for r in rows}) == 1
     assert float(rows[2]["NEES smoothed"]) < float(rows[0]["NEES smoothed"])
@@ -31,8 +32,13 @@ def test_tune_graph_sweeps_on_cached_outputs(long_tiny_sequence, tiny_checkpoint
     assert (out / "tuning.md").read_text().startswith("# Graph tuning")
 
 
-def test_tune_graph_errors(tmp_path, tiny_dataset):
+def test_tune_graph_errors(tmp_path, tiny_dataset, tiny_checkpoint):
     run = _run(tmp_path / "none.pt", "--data", tiny_dataset, "--out", tmp_path / "t")
     assert run.returncode == 2 and "none.pt: no such checkpoint" in run.stderr
-    run = _run(tmp_path / "none.pt", "--data", tiny_dataset, "--out", tmp_path / "t", "--scales", "0")
-    assert run.returncode == 2 and "--scales must be > 0" in run.stderr
+    for bad, needle in (("model.fusion=soft", "expected graph.KEY=V1"),
+                        ("graph.learned_cov_scale=", "expected graph.KEY=V1")):
+        run = _run(tiny_checkpoint, "--data", tiny_dataset, "--out", tmp_path / "t", "--grid", bad)
+        assert run.returncode == 2 and needle in run.stderr, run.stderr
+    run = _run(tiny_checkpoint, "--data", tiny_dataset, "--split", "val", "--out", tmp_path / "t",
+               "--grid", "graph.learned_cov_scale=0")
+    assert run.returncode == 2 and run.stderr.startswith("error: ") and "learned_cov_scale" in run.stderr
