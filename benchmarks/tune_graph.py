@@ -12,6 +12,11 @@ to ``OUT/tuning.md`` / ``OUT/tuning.csv``) the mean smoothed t_err, its ratio to
 the smoothed+GNSS ATE (mean and worst sequence) and the NEES per combination, and the overrides
 of the best combination by smoothed t_err and by smoothed+GNSS ATE. Pick on the validation
 split, report on the test split: tuning on the test split would flatter the result.
+
+``--write-checkpoint OUT.pt`` saves a copy of the checkpoint whose stored ``graph`` settings are
+the best combination by ``--select`` (the checkpoint's config is the base of every command that
+loads it, so ``hybrid run-sequence`` / ``evaluate`` then smooth with them); the tuning is noted
+in its ``metrics["graph_tuning"]``. The solver is not stored (it is a command-line choice).
 """
 from __future__ import annotations
 
@@ -26,6 +31,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from hybrid.config import config_from_dict, config_to_dict  # noqa: E402
+from hybrid.configio import merge, parse_overrides  # noqa: E402
 from hybrid.data.fileio import write_text_atomic  # noqa: E402
 from hybrid.errors import HybridError  # noqa: E402
 from hybrid.pipeline.evaluate import evaluate  # noqa: E402
@@ -48,6 +55,20 @@ def parse_grid(items: list[str]) -> dict[str, list[str]]:
             raise ValueError(f"--grid {item!r}: {key} given twice")
         grid[key] = vals
     return grid
+
+
+def write_tuned_checkpoint(src: Path, dst: Path, overrides: list[str], note: str) -> Path:
+    """Copy of checkpoint ``src`` with ``graph.*`` ``overrides`` in its stored config (weights,
+    loss weights and metrics kept; optimizer and RNG state dropped: a file to ship, not to
+    resume)."""
+    from hybrid.train.checkpoint import load_checkpoint, save_checkpoint
+
+    ckpt = load_checkpoint(src)
+    config = config_from_dict(merge(config_to_dict(ckpt.config), parse_overrides(overrides)))
+    metrics = dict(ckpt.metrics or {})
+    metrics["graph_tuning"] = note
+    return save_checkpoint(dst, config=config, model_state=ckpt.model_state, epoch=ckpt.epoch,
+                           loss_weights=ckpt.loss_weights, metrics=metrics)
 
 
 def _mean(xs):
@@ -77,6 +98,10 @@ def main() -> int:
     ap.add_argument("--grid", action="append", default=None, metavar="graph.KEY=V1,V2",
                     help=f"values of one graph setting to try (repeatable; default: {DEFAULT_GRID})")
     ap.add_argument("--modes", nargs="+", default=["batch"], choices=["batch", "incremental"])
+    ap.add_argument("--write-checkpoint", type=Path, default=None, metavar="OUT.pt",
+                    help="save the checkpoint with the best graph settings stored in its config")
+    ap.add_argument("--select", choices=["smoothed", "smoothed_gnss"], default="smoothed",
+                    help="criterion for --write-checkpoint: smoothed t_err or smoothed+GNSS ATE")
     args = ap.parse_args()
     try:
         grid = parse_grid(args.grid or DEFAULT_GRID)
@@ -120,6 +145,20 @@ def main() -> int:
                          + f" --mode {b[n]}")
         else:
             lines.append(f"best by {label}: n/a (no sequence reached the 100 m KITTI segments)")
+    if args.write_checkpoint is not None:
+        if args.select not in best:
+            print(f"error: --write-checkpoint: no combination has a {args.select} result",
+                  file=sys.stderr)
+            return 2
+        chosen = [f"{k}={v}" for k, v in zip(keys, best[args.select])]
+        note = (f"{' '.join(chosen)}: best by {args.select} on {args.data} ({args.split}) of "
+                f"{len(rows)} combinations (benchmarks/tune_graph.py)")
+        try:
+            write_tuned_checkpoint(args.checkpoint, args.write_checkpoint, chosen, note)
+        except HybridError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        lines.append(f"written: {args.write_checkpoint} with {' '.join(chosen)}")
     md = "\n".join(lines) + "\n"
     buf = io.StringIO()
     csv.writer(buf).writerows([header] + rows)

@@ -18,7 +18,8 @@ def _run(*args) -> subprocess.CompletedProcess:
 def test_tune_graph_sweeps_on_cached_outputs(long_tiny_sequence, tiny_checkpoint, tmp_path):
     out = tmp_path / "tune"
     run = _run(tiny_checkpoint, "--data", long_tiny_sequence.parent, "--out", out,
-               "--grid", "graph.learned_cov_scale=1,100", "--grid", "graph.robust_kernel=none,cauchy")
+               "--grid", "graph.learned_cov_scale=1,100", "--grid", "graph.robust_kernel=none,cauchy",
+               "--write-checkpoint", out / "tuned.pt", "--select", "smoothed")
     assert run.returncode == 0, run.stderr
     rows = list(csv.DictReader((out / "tuning.csv").open()))
     assert [(float(r["learned_cov_scale"]), r["robust_kernel"], r["solver"]) for r in rows] == [
@@ -30,6 +31,16 @@ def test_tune_graph_sweeps_on_cached_outputs(long_tiny_sequence, tiny_checkpoint
     assert len(list((out / "cache").rglob("*.npz"))) == 1
     assert "best by smoothed t_err: -o graph.learned_cov_scale=" in run.stdout
     assert (out / "tuning.md").read_text().startswith("# Graph tuning")
+    # the tuned copy carries the best settings in its config, the same weights, and a note
+    from hybrid.train.checkpoint import load_checkpoint
+
+    best = min(rows, key=lambda r: float(r["smoothed t_err [%]"]))
+    src, tuned = load_checkpoint(tiny_checkpoint), load_checkpoint(out / "tuned.pt")
+    assert tuned.config.graph.learned_cov_scale == float(best["learned_cov_scale"])
+    assert tuned.config.graph.robust_kernel.value == best["robust_kernel"]
+    assert tuned.config.model == src.config.model and tuned.optimizer_state is None
+    assert all((tuned.model_state[k] == v).all() for k, v in src.model_state.items())
+    assert "best by smoothed" in tuned.metrics["graph_tuning"]
 
 
 def test_tune_graph_errors(tmp_path, tiny_dataset, tiny_checkpoint):
