@@ -112,7 +112,6 @@ class _Model:
             self.model, self.cfg, _ = load_model(path, device, overrides, config_path)
             self.name = path.parent.name if path.stem in ("best", "last") else path.stem
         self.device = device
-        self.checkpoint = None if self.model is None else Path(spec)
         self._source: str | None = None
 
     @property
@@ -121,13 +120,14 @@ class _Model:
         return self.model is not None or self.name == "radar-icp"
 
     def source(self) -> str:
-        """Cache key: the checkpoint's bytes and the settings that shape its input/output."""
+        """Cache key: the network's weights and the settings that shape its input/output."""
         if self._source is None:
             settings = {"model": self.spec if self.model is None else None,
                         "data": config_to_dict(self.cfg)["data"],
                         "network": config_to_dict(self.cfg)["model"],
                         "chunk": self.cfg.train.val_chunk}
-            self._source = source_id(self.checkpoint, settings)
+            self._source = source_id(settings, None if self.model is None
+                                     else self.model.state_dict())
         return self._source
 
     def cached_relative_poses(self, seq: BoreasSequence, cache_dir: Path | None) -> RelativePoses:
@@ -308,9 +308,9 @@ def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str |
     ``plots``, per-sequence trajectory and attention-mask plots go to ``OUT/plots/<model>/``.
 
     With ``cache_dir``, each model's relative poses per sequence are kept in
-    ``cache_dir/<model>/<sequence>.npz`` and reused while the checkpoint, the data/model settings
-    and the frames are the same: a rerun with other graph settings (``-o graph.…``) then costs
-    only the factor graph."""
+    ``cache_dir/<model>/<sequence>.npz`` and reused while the network weights, the data/model
+    settings and the frames are the same: a rerun with other graph settings (``-o graph.…``)
+    then costs only the factor graph."""
     data_dir = Path(data_dir)
     root = data_dir / split if (data_dir / split).is_dir() else data_dir
     seqs = find_sequences(root)

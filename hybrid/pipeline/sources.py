@@ -54,24 +54,27 @@ def perturbed_ground_truth(frames: list[EstimationFrame], sigmas_t_r: np.ndarray
 # --- cache of a model's relative poses ---------------------------------------------------------
 # The network is the slow part of an evaluation (minutes per kilometre on a CPU); the factor
 # graph takes seconds. Caching each sequence's relative poses lets graph settings (-o graph.*)
-# be swept on the same network outputs. A cache file is keyed by a source id (the checkpoint's
-# bytes and the data/model settings that shape its input) and by the frames' stamps, so a stale
-# file is recomputed, never reused.
+# be swept on the same network outputs. A cache file is keyed by a source id (the network's
+# weights and the data/model settings that shape its input) and by the frames' stamps, so a
+# stale file is recomputed, never reused.
 
 CACHE_FORMAT = 1
 
 
-def source_id(checkpoint: Path | None, settings: dict) -> str:
-    """SHA-256 of a checkpoint file's bytes (if any) and of the JSON of ``settings``."""
+def source_id(settings: dict, weights: dict | None = None) -> str:
+    """SHA-256 of the JSON of ``settings`` and of a network's ``weights`` (a state_dict: names,
+    shapes, dtypes and values; the checkpoint file's other contents, e.g. its graph settings, do
+    not change the relative poses and are left out)."""
     import hashlib
     import json
 
-    h = hashlib.sha256()
-    if checkpoint is not None:
-        with open(checkpoint, "rb") as fh:
-            for block in iter(lambda: fh.read(1 << 20), b""):
-                h.update(block)
-    h.update(json.dumps(settings, sort_keys=True, default=str).encode())
+    import torch
+
+    h = hashlib.sha256(json.dumps(settings, sort_keys=True, default=str).encode())
+    for name in sorted(weights or {}):
+        t = weights[name].detach().cpu().contiguous()
+        h.update(f"{name}:{tuple(t.shape)}:{t.dtype}".encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
     return h.hexdigest()
 
 

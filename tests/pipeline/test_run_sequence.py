@@ -229,15 +229,20 @@ def test_relative_pose_cache_round_trip_and_keys(tiny_dataset, tmp_path):
     seq = BoreasSequence(sorted((tiny_dataset / "val").iterdir())[0], cfg.data)
     frames = build_frames(seq, cfg.data)
     rel = perturbed_ground_truth(frames, np.array([0.1, 0.1, 0.1, 0.01, 0.01, 0.01]), seed=3)
-    src = source_id(None, {"data": "a"})
-    assert src != source_id(None, {"data": "b"}) and len(src) == 64
+    import torch
+
+    src = source_id({"data": "a"})
+    assert src != source_id({"data": "b"}) and len(src) == 64
+    w = {"a.weight": torch.zeros(3), "b.bias": torch.ones(2)}
+    assert source_id({"data": "a"}, w) == source_id({"data": "a"}, dict(reversed(w.items())))
+    assert source_id({"data": "a"}, w) != source_id({"data": "a"}, {**w, "b.bias": torch.zeros(2)})
     path = tmp_path / "c" / "seq.npz"
     save_relative_poses(path, rel, src)
     back, why = load_relative_poses(path, frames, src)
     assert why == "" and back.frames is frames and back.flags is None and back.masks == {}
     np.testing.assert_array_equal(back.pose, rel.pose)
     np.testing.assert_array_equal(back.cov, rel.cov)
-    assert load_relative_poses(path, frames, source_id(None, {"data": "b"}))[1].startswith(
+    assert load_relative_poses(path, frames, source_id({"data": "b"}))[1].startswith(
         "made by another checkpoint")
     assert load_relative_poses(path, frames[1:], src)[1] == "made for other frames"
     assert load_relative_poses(tmp_path / "none.npz", frames, src) == (None, "no cache file")
