@@ -141,7 +141,7 @@ def main() -> int:
     for key, label in (("smoothed", "smoothed t_err"), ("smoothed_gnss", "smoothed+GNSS mean ATE")):
         if key in best:
             b = best[key]
-            lines.append(f"best by {label}: " + " ".join(f"-o {k}={v}" for k, v in zip(keys, b))
+            lines.append(f"best by {label}: " + " ".join(f"--set {k}={v}" for k, v in zip(keys, b))
                          + f" --mode {b[n]}")
         else:
             lines.append(f"best by {label}: n/a (no sequence reached the 100 m KITTI segments)")

@@ -227,8 +227,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="batch Levenberg-Marquardt or incremental ISAM2 smoothing")
     p.add_argument("--cache", type=Path, default=None, metavar="DIR",
                    help="keep each model's relative poses per sequence in DIR and reuse them "
-                        "while checkpoint, data/model settings and frames match (sweep graph "
-                        "settings with -o graph.* without rerunning the network)")
+                        "while network weights, data/model settings and frames match (sweep graph "
+                        "settings with --set graph.* without rerunning the network)")
     _add_config_args(p)
     p.set_defaults(func=cmd_evaluate)
     return parser

@@ -29,7 +29,7 @@ def test_tune_graph_sweeps_on_cached_outputs(long_tiny_sequence, tiny_checkpoint
     assert len({r["open t_err [%]"] for r in rows}) == 1
     assert float(rows[2]["NEES smoothed"]) < float(rows[0]["NEES smoothed"])
     assert len(list((out / "cache").rglob("*.npz"))) == 1
-    assert "best by smoothed t_err: -o graph.learned_cov_scale=" in run.stdout
+    assert "best by smoothed t_err: --set graph.learned_cov_scale=" in run.stdout
     assert (out / "tuning.md").read_text().startswith("# Graph tuning")
     # the tuned copy carries the best settings in its config, the same weights, and a note
     from hybrid.train.checkpoint import load_checkpoint

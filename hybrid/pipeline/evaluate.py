@@ -309,7 +309,7 @@ def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str |
 
     With ``cache_dir``, each model's relative poses per sequence are kept in
     ``cache_dir/<model>/<sequence>.npz`` and reused while the network weights, the data/model
-    settings and the frames are the same: a rerun with other graph settings (``-o graph.…``)
+    settings and the frames are the same: a rerun with other graph settings (``--set graph.…``)
     then costs only the factor graph."""
     data_dir = Path(data_dir)
     root = data_dir / split if (data_dir / split).is_dir() else data_dir

@@ -53,10 +53,10 @@ def perturbed_ground_truth(frames: list[EstimationFrame], sigmas_t_r: np.ndarray
 
 # --- cache of a model's relative poses ---------------------------------------------------------
 # The network is the slow part of an evaluation (minutes per kilometre on a CPU); the factor
-# graph takes seconds. Caching each sequence's relative poses lets graph settings (-o graph.*)
-# be swept on the same network outputs. A cache file is keyed by a source id (the network's
-# weights and the data/model settings that shape its input) and by the frames' stamps, so a
-# stale file is recomputed, never reused.
+# graph takes seconds. Caching the relative poses of each sequence lets graph settings
+# (--set graph.*) be swept on the same network outputs. A cache file is keyed by a source id
+# (the network's weights and the data/model settings that shape its input) and by the frames'
+# stamps, so a stale file is recomputed, never reused.
 
 CACHE_FORMAT = 1
 
