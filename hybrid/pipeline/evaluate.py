@@ -122,10 +122,9 @@ class _Model:
     def source(self) -> str:
         """Cache key: the network's weights and the settings that shape its input/output."""
         if self._source is None:
-            settings = {"model": self.spec if self.model is None else None,
-                        "data": config_to_dict(self.cfg)["data"],
-                        "network": config_to_dict(self.cfg)["model"],
-                        "chunk": self.cfg.train.val_chunk}
+            cfg = config_to_dict(self.cfg)
+            settings = {"model": self.spec if self.model is None else None, "data": cfg["data"],
+                        "network": cfg["model"], "chunk": self.cfg.train.val_chunk}
             self._source = source_id(settings, None if self.model is None
                                      else self.model.state_dict())
         return self._source

@@ -113,7 +113,7 @@ def load_relative_poses(path: Path, frames: list[EstimationFrame], source: str
             if int(z["format"]) != CACHE_FORMAT:
                 return None, f"cache format {int(z['format'])}, expected {CACHE_FORMAT}"
             if str(z["source"]) != source:
-                return None, "made by another checkpoint or other data/model settings"
+                return None, "made by other network weights or other data/model settings"
             if not np.array_equal(z["stamps_us"], _stamps(frames)):
                 return None, "made for other frames"
             n = len(frames)

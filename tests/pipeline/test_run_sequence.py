@@ -243,7 +243,7 @@ def test_relative_pose_cache_round_trip_and_keys(tiny_dataset, tmp_path):
     np.testing.assert_array_equal(back.pose, rel.pose)
     np.testing.assert_array_equal(back.cov, rel.cov)
     assert load_relative_poses(path, frames, source_id({"data": "b"}))[1].startswith(
-        "made by another checkpoint")
+        "made by other network weights")
     assert load_relative_poses(path, frames[1:], src)[1] == "made for other frames"
     assert load_relative_poses(tmp_path / "none.npz", frames, src) == (None, "no cache file")
     path.write_bytes(b"not a zip")
