@@ -76,6 +76,7 @@ graph:  # factor graph (graphs/config.py GraphConfig; defaults shown)
   learned_sigma_floor_trans_m: 0.0
   solver: incremental               # batch | incremental
   batch_init: incremental           # batch LM starts from: incremental (an ISAM2 pass) | composed
+  batch_init_lag_s: 0.0             # window of that ISAM2 pass [s]; 0: full (long drives: e.g. 10)
   lm_max_iterations: 100
   lm_relative_error_tol: 1.0e-6
   lm_absolute_error_tol: 1.0e-6

@@ -88,6 +88,12 @@ class GraphConfig:
     # --- solver ---
     solver: SolverKind = SolverKind.INCREMENTAL
     batch_init: BatchInit = BatchInit.INCREMENTAL  # composed when relative poses skip states
+    # [s] window of the ISAM2 pass that starts batch LM; 0 = full ISAM2. Full ISAM2 costs more
+    # as the sequence grows (1000 states: ~37 s, against ~5 s with a 10 s window;
+    # benchmarks/bench_graph.py), but the window's estimates drift without GNSS and started LM
+    # in a wrong minimum on one test drive of eight (docs/RESULTS.md, session 4); use a window
+    # for long sequences only.
+    batch_init_lag_s: float = 0.0
     lm_max_iterations: int = 100
     lm_relative_error_tol: float = 1.0e-6
     lm_absolute_error_tol: float = 1.0e-6
@@ -125,6 +131,7 @@ class GraphConfig:
             "learned_sigma_floor_trans_m": self.learned_sigma_floor_trans_m,
             "isam2_relinearize_threshold": self.isam2_relinearize_threshold,
             "fixed_lag_s": self.fixed_lag_s,
+            "batch_init_lag_s": self.batch_init_lag_s,
         }
         for name, value in non_negative.items():
             if not (math.isfinite(value) and value >= 0.0):

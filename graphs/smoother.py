@@ -338,8 +338,8 @@ class BatchSmoother:
             logger.info("batch_init=incremental: relative poses skip states; starting LM from the "
                         "composed relative poses")
             return composed
-        cfg = dataclasses.replace(self.cfg, solver=SolverKind.INCREMENTAL, fixed_lag_s=0.0,
-                                  compute_covariances=False)
+        cfg = dataclasses.replace(self.cfg, solver=SolverKind.INCREMENTAL,
+                                  fixed_lag_s=self.cfg.batch_init_lag_s, compute_covariances=False)
         start = run_smoother(t_us, rel_poses, imu, gnss, init, cfg, self.gravity_mps2)
         values = gtsam.Values()
         for k in range(t_us.size):

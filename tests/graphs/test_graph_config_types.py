@@ -28,6 +28,8 @@ def test_bad_enum_value_lists_choices():
         load_config(overrides=["graph.robust_kernel=tukey"])
     with pytest.raises(ConfigError, match=r"batch_init.*composed"):
         load_config(overrides=["graph.batch_init=gnss"])
+    with pytest.raises(ConfigError, match=r"graph.batch_init_lag_s: expected a finite number >= 0"):
+        load_config(overrides=["graph.batch_init_lag_s=-1"])
 
 
 def test_negative_sigma_is_a_config_error():

@@ -111,13 +111,16 @@ def test_batch_started_from_incremental_pass_escapes_the_open_loop_minimum(long_
     for yaw_bias_deg in (1.0, 5.0):
         rel = perturbed_ground_truth(frames, np.array([0.2, 0.2, 0.2, 0.01, 0.01, 0.01]), seed=1)
         rel.pose[:, 5] += np.radians(yaw_bias_deg)
-        for init in ("composed", "incremental"):
-            out = smooth(seq, rel, cfg.data, GraphConfig(batch_init=init), "batch",
-                         gnss=GnssOptions(derive=True, rate_hz=1.0, sigma_m=1.5, seed=2))
+        for init, lag_s in (("composed", 0.0), ("incremental", 0.0), ("incremental", 5.0)):
+            out = smooth(seq, rel, cfg.data, GraphConfig(batch_init=init, batch_init_lag_s=lag_s),
+                         "batch", gnss=GnssOptions(derive=True, rate_hz=1.0, sigma_m=1.5, seed=2))
             err = np.linalg.norm(out.smoothed.positions - out.ground_truth.positions, axis=1)
-            rmse[yaw_bias_deg, init] = float(np.sqrt(np.mean(err**2)))
-    assert rmse[1.0, "incremental"] == pytest.approx(rmse[1.0, "composed"], abs=0.01)
-    assert rmse[5.0, "composed"] > 20.0 and rmse[5.0, "incremental"] < 0.3 * rmse[5.0, "composed"], rmse
+            rmse[yaw_bias_deg, init, lag_s] = float(np.sqrt(np.mean(err**2)))
+    assert rmse[1.0, "incremental", 0.0] == pytest.approx(rmse[1.0, "composed", 0.0], abs=0.01)
+    assert rmse[5.0, "composed", 0.0] > 20.0, rmse
+    # a windowed (fixed-lag) pass is a start as good as the full one here (with GNSS)
+    for lag_s in (0.0, 5.0):
+        assert rmse[5.0, "incremental", lag_s] < 0.3 * rmse[5.0, "composed", 0.0], rmse
 
 
 def test_evaluate_tables(tiny_dataset, tiny_checkpoint, tmp_path):
