@@ -117,12 +117,14 @@ def main() -> None:
     print(f"batch {truth.t_us.size} states ({graph.size()} factors): build {1e3 * (t1 - t0):.0f} ms, "
           f"LM solve {1e3 * (t2 - t1):.0f} ms, marginals {1e3 * (t3 - t2):.0f} ms "
           f"(sequence length {truth.t_us.size / RADAR_HZ:.0f} s; LM from the composed relative poses)")
-    # The whole batch smoother with each start (graph.batch_init), marginals included.
-    for start in ("composed", "incremental"):
+    # The whole batch smoother with each start (graph.batch_init, batch_init_lag_s), marginals
+    # included.
+    for start, lag_s in (("composed", 0.0), ("incremental", 0.0), ("incremental", args.lag_s)):
         t0 = time.perf_counter()
-        BatchSmoother(dataclasses.replace(bcfg, batch_init=start), GRAVITY_MPS2).solve(
-            truth.t_us, truth.rel, truth.imu, fixes, init)
-        print(f"BatchSmoother.solve, batch_init={start}: {1e3 * (time.perf_counter() - t0):.0f} ms")
+        BatchSmoother(dataclasses.replace(bcfg, batch_init=start, batch_init_lag_s=lag_s),
+                      GRAVITY_MPS2).solve(truth.t_us, truth.rel, truth.imu, fixes, init)
+        print(f"BatchSmoother.solve, batch_init={start}, batch_init_lag_s={lag_s:g}: "
+              f"{1e3 * (time.perf_counter() - t0):.0f} ms")
 
 
 if __name__ == "__main__":
