@@ -68,6 +68,10 @@ def main() -> int:
     rows.append(("worst weather t_err <= 1.5 x clear (camera-only degrades more)", line, ok))
     nees = _agg(res, m, "smoothed", "nees")
     rows.append(("smoothed NEES within [3, 12] (dimension 6)", f"{nees:.1f}", 3.0 <= nees <= 12.0))
+    frame_nees = _agg(res, m, "open_loop", "nees")
+    if frame_nees is not None:
+        rows.append(("per-frame relative-pose NEES within [3, 12] (the covariance head alone)",
+                     f"{frame_nees:.1f}", 3.0 <= frame_nees <= 12.0))
     print(f"targets for {m} ({args.results})")
     for what, value, met in rows:
         print(f"  {'MET   ' if met else 'MISSED'} {what}: {value}")

@@ -36,6 +36,10 @@ def format_kitti_table(result: KittiResult) -> str:
     return table + f"\n\nr_err = {result.r_err_deg_per_m:.6f} deg/m"
 
 
+NEES_NOTE = ("NEES (1 per dimension = consistent): open_loop, each frame's relative pose against "
+             "its own covariance; smoothed rows, the trajectory's marginal pose covariances.")
+
+
 def format_comparison(metrics: Mapping[str, Mapping[str, Any]]) -> str:
     """Open-loop vs smoothed (vs smoothed+GNSS) table of ``run-sequence``'s metrics.json."""
     names = [n for n in ("open_loop", "smoothed", "smoothed_gnss") if n in metrics]
@@ -48,6 +52,8 @@ def format_comparison(metrics: Mapping[str, Mapping[str, Any]]) -> str:
         rows.append((n, m.get("t_err_pct"), m.get("r_err_deg_per_100m"), m.get("ate_m"),
                      None if nees is None else nees / 6.0))
     out = [markdown_table(headers, rows)]
+    if any(metrics[n].get("nees") is not None for n in names):
+        out.append(NEES_NOTE)
     if lengths:
         per = []
         for n in names:

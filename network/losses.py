@@ -13,6 +13,7 @@ import torch
 
 from network.config import CovarianceMode
 from network.kabsch import radar_match_loss, radar_svd_loss
+from network.photometric import photometric_flow_loss
 from network.shapes import check_shape
 
 POSE_DIM = 6
@@ -106,11 +107,16 @@ def raci_loss(
     radar_matches: tuple[torch.Tensor, torch.Tensor] | None = None,
     radar_half_extent_m: float = 0.0,
     radar_match_weight: float = 0.0,
+    camera: torch.Tensor | None = None,
+    camera_flow: torch.Tensor | None = None,
+    camera_frame_valid: torch.Tensor | None = None,
+    camera_photometric_weight: float = 0.0,
 ) -> dict[str, torch.Tensor]:
     """The training objective.
 
     ``total = (nll_weight * NLL if use_nll else weighted MSE) + radar_aux_weight * radar SVD loss
-    + radar_match_weight * radar correspondence loss``.
+    + radar_match_weight * radar correspondence loss + camera_photometric_weight * photometric
+    flow loss``.
 
     With ``nll_detach_pose`` the NLL sees the pose as a constant, so it trains only the
     covariance head, and the pose keeps the paper's weighted MSE throughout:
@@ -127,8 +133,12 @@ def raci_loss(
         radar_matches: ``(keypoints_m, pseudo_m)``, each ``(B, W, N, 2)`` [m] (the network's
             ``radar_keypoints_m`` / ``radar_pseudo_m``), with ``radar_half_extent_m``; used with
             ``radar_target`` when ``radar_match_weight > 0`` (:func:`network.kabsch.radar_match_loss`).
+        camera ``(B, W+1, 3, H, W)``, camera_flow ``(B, W, 2, H/8, W/8)`` (the network's
+            ``camera_flow``), camera_frame_valid ``(B, W)``: used when
+            ``camera_photometric_weight > 0`` (:func:`network.photometric.photometric_flow_loss`).
     Returns:
-        dict with ``total``, ``mse`` and, when computed, ``nll``, ``radar_svd`` and ``radar_match``.
+        dict with ``total``, ``mse`` and, when computed, ``nll``, ``radar_svd``, ``radar_match``
+        and ``camera_photo``.
     """
     terms = {"mse": weighted_mse(pose, target, weights)}
     total = terms["mse"]
@@ -155,5 +165,11 @@ def raci_loss(
         terms["radar_match"] = radar_match_loss(radar_matches[0], radar_matches[1], radar_target,
                                                 radar_half_extent_m)
         total = total + radar_match_weight * terms["radar_match"]
+    if camera_photometric_weight > 0:
+        if camera is None or camera_flow is None:
+            raise ValueError("raci_loss: camera_photometric_weight > 0 needs camera (B, W+1, 3, H, W) "
+                             "and camera_flow (B, W, 2, H/8, W/8)")
+        terms["camera_photo"] = photometric_flow_loss(camera, camera_flow, camera_frame_valid)
+        total = total + camera_photometric_weight * terms["camera_photo"]
     terms["total"] = total
     return terms

@@ -74,6 +74,8 @@ class RaciNetOutput:
     radar_keypoints_m, radar_pseudo_m ``(B, W, N, 2)``: the keypoints of scan k and their
         pseudo-points in scan k+1, ``[x, y]`` in the radar frame [m] (the SVD's correspondences;
         the correspondence loss supervises them); None when the radar is disabled.
+    camera_flow ``(B, W, 2, H/8, W/8)``: the camera encoder's flow from image k to k+1 [1/8-res px]
+        (the photometric loss supervises it); None when the camera is disabled.
     state: temporal LSTM state after the last frame (pass it to the next call).
     flags ``(B, W, 2)``: ``[camera_valid, radar_valid]`` per frame as seen by the fusion.
     cache: encodings of the last scan / image (see :class:`StreamCache`).
@@ -89,6 +91,7 @@ class RaciNetOutput:
     cache: StreamCache | None = None
     radar_keypoints_m: torch.Tensor | None = None
     radar_pseudo_m: torch.Tensor | None = None
+    camera_flow: torch.Tensor | None = None
 
 
 def _cached(entry, cached_valid: torch.Tensor | None, valid_first: torch.Tensor):
@@ -235,6 +238,7 @@ class RaciNet(nn.Module):
             state=state, flags=frames.flags, cache=frames.cache,
             radar_keypoints_m=radar.keypoints_m if radar is not None else None,
             radar_pseudo_m=radar.pseudo_m if radar is not None else None,
+            camera_flow=frames.camera_flow,
         )
 
     def step(

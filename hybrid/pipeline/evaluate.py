@@ -32,11 +32,11 @@ from hybrid.errors import DataError
 from hybrid.geometry import inverse
 from hybrid.pipeline.inference import load_model, predict_sequence, resolve_device
 from hybrid.pipeline.run_sequence import _write_text_atomic
-from hybrid.pipeline.smoothing import (GnssOptions, pose_errors, pose_nees, smooth,
-                                       trajectory_metrics)
+from hybrid.pipeline.smoothing import (GnssOptions, pose_errors, pose_nees,
+                                       relative_pose_consistency, smooth, trajectory_metrics)
 from hybrid.pipeline.sources import (RelativePoses, load_relative_poses, save_relative_poses,
                                      source_id)
-from hybrid.report import markdown_table
+from hybrid.report import NEES_NOTE, markdown_table
 
 log = logging.getLogger(__name__)
 
@@ -191,7 +191,8 @@ def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str =
             plots.plot_masks(plot_dir / f"{seq.name}_masks.png", rel.masks, t_s, rel.flags)
     out: dict[str, Any] = {"sequence": seq.name, "weather": seq.weather,
                            "length_m": gt.path_length_m(),
-                           "open_loop": trajectory_metrics(gt, runs["smoothed"].open_loop)}
+                           "open_loop": {**trajectory_metrics(gt, runs["smoothed"].open_loop),
+                                         **relative_pose_consistency(rel, model.cfg.graph)}}
     for name, run in runs.items():
         m = trajectory_metrics(gt, run.smoothed)
         m["nees"] = pose_nees(run.smoothed_result, gt_body)
@@ -286,7 +287,7 @@ def format_results(results: dict[str, dict[str, Any]]) -> tuple[str, dict[str, s
     h_sum = ["model", "trajectory", "t_err [%]", "r_err [deg/100m]", "ATE [m]", "NEES (6 = ideal)",
              "1σ cover (0.68)", "2σ cover (0.95)"]
     md += ["## Overall (KITTI metric averaged over 100–800 m segments, then sequences)", "",
-           markdown_table(h_sum, summary), ""]
+           markdown_table(h_sum, summary), "", NEES_NOTE, ""]
     md += ["## Per segment length (t_err % / r_err °/100 m)", "",
            markdown_table(["model", "trajectory"] + [f"{L} m" for L in lengths], per_len), ""]
     h_w = ["model", "trajectory", "weather", "t_err [%]", "r_err [deg/100m]", "ATE [m]",

@@ -27,7 +27,8 @@ from hybrid.errors import CheckpointError, DataError
 from hybrid.geometry import inverse
 from hybrid.pipeline import plots
 from hybrid.pipeline.inference import load_model, predict_sequence, resolve_device
-from hybrid.pipeline.smoothing import GnssOptions, pose_nees, smooth, trajectory_metrics
+from hybrid.pipeline.smoothing import (GnssOptions, pose_nees, relative_pose_consistency, smooth,
+                                       trajectory_metrics)
 from hybrid.pipeline.sources import RelativePoses
 from hybrid.report import format_comparison
 from hybrid.trajectory import Trajectory, write_boreas_odometry, write_tum
@@ -136,7 +137,8 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
         "sequence": seq.name, "weather": seq.weather, "checkpoint": str(checkpoint),
         "mode": mode, "frames": len(pred.frames), "path_length_m": gt.path_length_m(),
         "network_ms_per_frame": 1e3 * net_seconds / len(pred.frames),
-        "open_loop": trajectory_metrics(gt, base.open_loop),
+        "open_loop": {**trajectory_metrics(gt, base.open_loop),
+                      **relative_pose_consistency(rel, cfg.graph)},
     }
     for name, run in runs.items():
         m = trajectory_metrics(gt, run.smoothed)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from graphs.config import GraphConfig, SolverKind
+from graphs.factors import learned_covariance
 from graphs.smoother import InitialState, run_smoother
 from graphs.types import GnssFix, ImuSamples, RelativePoseMeasurement, SmootherResult
 from hybrid.bridge import network_to_measurement
@@ -165,6 +166,43 @@ def pose_nees(result: SmootherResult, gt_body: np.ndarray, skip_first: int = 1) 
     consistent covariances give 6 (the dimension) on average."""
     vals = [float(e @ np.linalg.solve(cov, e)) for e, cov in pose_errors(result, gt_body, skip_first)]
     return float(np.mean(vals)) if vals else float("nan")
+
+
+def relative_pose_consistency(rel: RelativePoses, graph_cfg: GraphConfig) -> dict[str, float]:
+    """Calibration of the per-frame relative-pose covariances themselves (the network's covariance
+    head, or a baseline's fixed covariance), before any smoothing.
+
+    Per frame ``e = pose - target`` in the network's order ``[x, y, z, roll, pitch, yaw]`` (angle
+    differences wrapped to (-π, π]) against ``Σ``, the covariance as the factor graph uses it
+    (``graph.learned_cov_scale`` and the sigma floors applied). Returns the average NEES
+    ``e^T Σ^-1 e`` (6 when the covariances are right) and the fraction of components inside
+    1σ / 2σ (0.683 / 0.954), as ``nees``, ``cov_1sigma``, ``cov_2sigma``.
+
+    Unlike the smoothed NEES, which tests the marginals of whole trajectories (and so also whether
+    frame errors are independent), this tests each frame's covariance alone.
+    """
+    if not rel.frames:
+        return {"nees": float("nan"), "cov_1sigma": float("nan"), "cov_2sigma": float("nan")}
+    target = np.stack([f.target for f in rel.frames])
+    err = np.asarray(rel.pose, dtype=float) - target
+    err[:, 3:] = (err[:, 3:] + np.pi) % (2 * np.pi) - np.pi
+    order = np.r_[3, 4, 5, 0, 1, 2]  # network [t, r] <-> graph [rot, trans]
+    back = np.argsort(order)
+    nees_vals, z = [], []
+    for e, cov in zip(err, np.asarray(rel.cov, dtype=float)):
+        used = learned_covariance(cov[np.ix_(order, order)], graph_cfg)[np.ix_(back, back)]
+        if not np.all(np.isfinite(used)):
+            continue
+        try:
+            nees_vals.append(float(e @ np.linalg.solve(used, e)))
+        except np.linalg.LinAlgError:
+            continue
+        z.append(np.abs(e) / np.sqrt(np.diag(used)))
+    if not nees_vals:
+        return {"nees": float("nan"), "cov_1sigma": float("nan"), "cov_2sigma": float("nan")}
+    z_all = np.concatenate(z)
+    return {"nees": float(np.mean(nees_vals)), "cov_1sigma": float(np.mean(z_all <= 1.0)),
+            "cov_2sigma": float(np.mean(z_all <= 2.0))}
 
 
 def trajectory_metrics(gt: Trajectory, est: Trajectory) -> dict:

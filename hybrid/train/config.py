@@ -21,6 +21,9 @@ class TrainConfig:
         (``network.kabsch.radar_match_loss``: each keypoint's pseudo-point against its true
         position from the ground-truth motion; not in the paper, 0 disables it). It gives the
         matcher a per-keypoint signal instead of the SVD's 3 numbers per frame.
+    aux_camera_photometric_weight: weight of the self-supervised photometric loss of the camera
+        encoder's flow (``network.photometric``: image k+1 warped back by the flow against image
+        k, plus edge-aware smoothness; not in the paper, 0 disables it).
     max_windows_per_epoch: cap on training windows per epoch (0 = all), for CPU budgets.
     device: ``auto`` (CUDA when present), ``cpu`` or ``cuda[:N]``.
     init_from: checkpoints whose ``init_modules`` weights start this run (empty = random init);
@@ -39,6 +42,7 @@ class TrainConfig:
     nll_detach_pose: bool = False
     aux_radar_weight: float = 0.1
     aux_radar_match_weight: float = 0.0
+    aux_camera_photometric_weight: float = 0.0
     weight_decay: float = 0.0
     grad_clip_norm: float = 10.0
     max_windows_per_epoch: int = 0
@@ -64,7 +68,7 @@ class TrainConfig:
         unknown = [m for m in self.init_modules if m not in known]
         if unknown:
             raise ValueError(f"train.init_modules: unknown module(s) {unknown}; expected some of {list(known)}")
-        for name in ("aux_radar_weight", "aux_radar_match_weight"):
+        for name in ("aux_radar_weight", "aux_radar_match_weight", "aux_camera_photometric_weight"):
             if getattr(self, name) < 0:
                 raise ValueError(f"train.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("nll_warmup_epochs", "max_windows_per_epoch", "num_workers", "threads",

@@ -249,6 +249,9 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
     if tc.aux_radar_match_weight > 0 and not radar_aux and ctx.is_main:
         log.warning("train.aux_radar_match_weight is ignored: it needs model.use_radar and "
                     "data.pose_frame=radar")
+    photo_weight = tc.aux_camera_photometric_weight if cfg.model.use_camera else 0.0
+    if tc.aux_camera_photometric_weight > 0 and not cfg.model.use_camera and ctx.is_main:
+        log.warning("train.aux_camera_photometric_weight is ignored: it needs model.use_camera")
     half_extent_m = 0.5 * cfg.model.radar_px * cfg.model.radar_res_m
     w_dev = weights.to(device)
 
@@ -281,7 +284,10 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
                               radar_aux_weight=aux_weight, nll_weight=tc.nll_weight,
                               nll_detach_pose=tc.nll_detach_pose,
                               radar_matches=(out.radar_keypoints_m, out.radar_pseudo_m),
-                              radar_half_extent_m=half_extent_m, radar_match_weight=match_weight)
+                              radar_half_extent_m=half_extent_m, radar_match_weight=match_weight,
+                              camera=b["camera"], camera_flow=out.camera_flow,
+                              camera_frame_valid=out.flags[..., 0] > 0.5,
+                              camera_photometric_weight=photo_weight)
             optimizer.zero_grad(set_to_none=True)
             terms["total"].backward()
             if tc.grad_clip_norm > 0:

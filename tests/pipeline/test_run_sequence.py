@@ -13,7 +13,8 @@ from hybrid.cli import main
 from hybrid.data.frames import build_frames
 from hybrid.data.sequence import BoreasSequence
 from hybrid.pipeline.evaluate import evaluate
-from hybrid.pipeline.smoothing import GnssOptions, pose_nees, smooth, trajectory_metrics
+from hybrid.pipeline.smoothing import (GnssOptions, pose_nees, relative_pose_consistency, smooth,
+                                       trajectory_metrics)
 from hybrid.pipeline.sources import perturbed_ground_truth
 from hybrid.geometry import inverse
 from hybrid.trajectory import read_boreas_odometry, read_tum
@@ -34,6 +35,8 @@ def test_run_sequence_cli_smoke(tiny_dataset, tiny_checkpoint, tmp_path, capsys)
             assert key in metrics[name]
         assert np.isfinite(metrics[name]["ate_m"])
     assert np.isfinite(metrics["smoothed"]["nees"])
+    # the open-loop row carries the per-frame NEES of the network's own covariances
+    assert metrics["open_loop"]["nees"] > 0 and 0 <= metrics["open_loop"]["cov_1sigma"] <= 1
     n_states = metrics["frames"] + 1
     for name in ("open_loop", "smoothed", "smoothed_gnss"):
         assert len(read_boreas_odometry(out / "trajectories" / f"{name}.txt")) == n_states
@@ -83,6 +86,35 @@ def test_perturbed_ground_truth_smoothing_beats_open_loop(long_tiny_sequence):
         nees.append(pose_nees(out.smoothed_result, gt_body))
     assert np.mean(smooth_t) < np.mean(open_t), (open_t, smooth_t)
     assert 0.5 * 6 <= np.mean(nees) <= 2.0 * 6, nees
+
+
+def test_relative_pose_consistency_known_answers(long_tiny_sequence):
+    """Per-frame NEES of a calibrated source is the dimension, and follows the graph's scale."""
+    cfg = tiny_config()
+    seq = BoreasSequence(long_tiny_sequence, cfg.data)
+    frames = build_frames(seq, cfg.data) * 20  # more frames: a tighter chi-square mean
+    sig = np.array([0.05, 0.05, 0.05, np.radians(0.3), np.radians(0.3), np.radians(0.3)])
+    rel = perturbed_ground_truth(frames, sig, seed=4)
+    n = len(frames)
+    calibrated = relative_pose_consistency(rel, GraphConfig())
+    tol = 4 * np.sqrt(2 * 6 / n) * 6  # 4 sigma of the mean of n chi-square(6) draws
+    assert abs(calibrated["nees"] - 6.0) < tol, calibrated
+    assert abs(calibrated["cov_1sigma"] - 0.683) < 0.03 and abs(calibrated["cov_2sigma"] - 0.954) < 0.02
+    # the graph's covariance scale enters: 4x the covariance -> a quarter of the NEES
+    scaled = relative_pose_consistency(rel, GraphConfig(learned_cov_scale=4.0))
+    assert scaled["nees"] == pytest.approx(calibrated["nees"] / 4.0, rel=1e-9)
+    assert scaled["cov_1sigma"] > 0.9
+    # a floor on the translation sigmas far above the noise: NEES falls to ~3 (rotation only)
+    floored = relative_pose_consistency(rel, GraphConfig(learned_sigma_floor_trans_m=5.0))
+    assert abs(floored["nees"] - 3.0) < tol
+    # an angle error across ±π is wrapped, not counted as 2π
+    wrapped = perturbed_ground_truth(frames[:1], sig, seed=0)
+    pose = wrapped.pose.copy()
+    pose[0, 5] = frames[0].target[5] + 2 * np.pi
+    pose[0, :5] = frames[0].target[:5]
+    one = relative_pose_consistency(type(wrapped)(frames=frames[:1], pose=pose, cov=wrapped.cov,
+                                                  masks={}), GraphConfig())
+    assert one["nees"] < 1e-12
 
 
 def test_gnss_pulls_trajectory_within_noise(long_tiny_sequence):
@@ -138,9 +170,13 @@ def test_evaluate_tables(tiny_dataset, tiny_checkpoint, tmp_path):
     assert (net_plots / f"{seq_name}_trajectories.png").is_file()
     icp = res["radar-icp"]["aggregate"]["smoothed"]
     assert icp["ate_m"] is not None and icp["ate_m"] < 5.0
+    # per-frame NEES of the ICP's fixed covariances (0.3 m, 0.5 deg: loose for clear weather)
+    icp_frames = res["radar-icp"]["aggregate"]["open_loop"]
+    assert 0 < icp_frames["nees"] < 6 and icp_frames["cov_2sigma"] > 0.9
     # IMU dead reckoning from the true initial state: open loop only, small drift over 40 m
     imu = res["imu"]["aggregate"]
     assert set(imu) == {"open_loop"} and imu["open_loop"]["ate_m"] < 2.0
+    assert imu["open_loop"]["nees"] is None  # dead reckoning has no per-frame covariances
     # evaluations run side by side and merged give the same report as one run
     import subprocess
     import sys

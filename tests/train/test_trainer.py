@@ -217,3 +217,18 @@ def test_training_with_the_radar_correspondence_loss(tmp_path, tiny_dataset):
 
     with pytest.raises(ConfigError, match="train.aux_radar_match_weight must be >= 0, got -1"):
         tiny_config(train={"aux_radar_match_weight": -1})
+
+
+def test_training_with_the_camera_photometric_loss(tmp_path, tiny_dataset):
+    """train.aux_camera_photometric_weight adds the photometric flow term (logged per epoch);
+    it is left out by default and without a camera; negative weights are refused."""
+    cfg = tiny_config(train={"epochs": 1, "aux_camera_photometric_weight": 0.5})
+    history = train(cfg, tiny_dataset, tmp_path / "photo").history
+    assert history[0]["loss"]["camera_photo"] > 0
+    no_cam = tiny_config(train={"epochs": 1, "aux_camera_photometric_weight": 0.5},
+                         model={"use_camera": False})
+    assert "camera_photo" not in train(no_cam, tiny_dataset, tmp_path / "nocam").history[0]["loss"]
+    from hybrid.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="train.aux_camera_photometric_weight must be >= 0, got -1"):
+        tiny_config(train={"aux_camera_photometric_weight": -1})
