@@ -118,6 +118,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         plots=not args.no_plots,
         cache_dir=args.cache,
         mode=args.mode,
+        open_loop_only=args.open_loop_only,
     )
     print(tables)
     return 0
@@ -223,6 +224,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="output folder for tables")
     p.add_argument("--no-gnss", action="store_true", help="skip the smoothed+GNSS trajectory")
     p.add_argument("--no-plots", action="store_true", help="skip the per-sequence plots")
+    p.add_argument("--open-loop-only", action="store_true",
+                   help="no factor graph: only the open-loop trajectory and the per-frame "
+                        "covariance consistency (screening networks in a fraction of the time)")
     p.add_argument("--mode", choices=("batch", "incremental"), default="batch",
                    help="batch Levenberg-Marquardt or incremental ISAM2 smoothing")
     p.add_argument("--cache", type=Path, default=None, metavar="DIR",

@@ -30,7 +30,8 @@ from hybrid.config import Config, config_to_dict, load_config
 from hybrid.data.sequence import BoreasSequence, find_sequences
 from hybrid.errors import DataError
 from hybrid.geometry import inverse
-from hybrid.pipeline.inference import load_model, predict_sequence, resolve_device
+from hybrid.pipeline.inference import (compose_open_loop, ground_truth_trajectory, load_model,
+                                       predict_sequence, resolve_device)
 from hybrid.pipeline.run_sequence import _write_text_atomic
 from hybrid.pipeline.smoothing import (GnssOptions, pose_errors, pose_nees,
                                        relative_pose_consistency, smooth, trajectory_metrics)
@@ -163,25 +164,34 @@ class _Model:
 
 
 def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str = "batch",
-                      plot_dir: Path | None = None, cache_dir: Path | None = None) -> dict[str, Any]:
+                      plot_dir: Path | None = None, cache_dir: Path | None = None,
+                      open_loop_only: bool = False) -> dict[str, Any]:
     """Metrics of one model on one sequence for each trajectory kind; with ``plot_dir``, also
     ``<sequence>_trajectories.png`` and (network models) ``<sequence>_masks.png`` there; with
-    ``cache_dir``, the relative poses are cached there (see :meth:`_Model.cached_relative_poses`)."""
+    ``cache_dir``, the relative poses are cached there (see :meth:`_Model.cached_relative_poses`);
+    with ``open_loop_only``, no smoothing (the open-loop row only)."""
     seq = BoreasSequence(seq_path, model.cfg.data)
     if model.name == "imu":
         return _evaluate_imu_only(seq, model.cfg)
     rel = model.cached_relative_poses(seq, cache_dir)
-    runs = {"smoothed": smooth(seq, rel, model.cfg.data, model.cfg.graph, mode)}
-    if use_gnss:
-        runs["smoothed_gnss"] = smooth(seq, rel, model.cfg.data, model.cfg.graph, mode,
-                                       gnss=GnssOptions(rate_hz=1.0, sigma_m=1.5))
-    gt = runs["smoothed"].ground_truth
+    runs = {}
+    if open_loop_only:
+        stamps = np.unique([f.t0_us for f in rel.frames] + [f.t1_us for f in rel.frames]).astype(np.int64)
+        gt = ground_truth_trajectory(seq, stamps, "radar")
+        open_loop = compose_open_loop(rel.frames, rel.pose, T_w_0=gt.T_world_sensor[0])
+    else:
+        runs["smoothed"] = smooth(seq, rel, model.cfg.data, model.cfg.graph, mode)
+        if use_gnss:
+            runs["smoothed_gnss"] = smooth(seq, rel, model.cfg.data, model.cfg.graph, mode,
+                                           gnss=GnssOptions(rate_hz=1.0, sigma_m=1.5))
+        gt, open_loop = runs["smoothed"].ground_truth, runs["smoothed"].open_loop
     gt_body = gt.T_world_sensor @ inverse(seq.calib.T_applanix_radar)
     if plot_dir is not None:
         from hybrid.pipeline import plots
 
-        shown = {"ground truth": gt, "open loop": runs["smoothed"].open_loop,
-                 "smoothed": runs["smoothed"].smoothed}
+        shown = {"ground truth": gt, "open loop": open_loop}
+        if "smoothed" in runs:
+            shown["smoothed"] = runs["smoothed"].smoothed
         if "smoothed_gnss" in runs:
             shown["smoothed + GNSS"] = runs["smoothed_gnss"].smoothed
         plots.plot_trajectories(plot_dir / f"{seq.name}_trajectories.png", shown,
@@ -191,7 +201,7 @@ def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str =
             plots.plot_masks(plot_dir / f"{seq.name}_masks.png", rel.masks, t_s, rel.flags)
     out: dict[str, Any] = {"sequence": seq.name, "weather": seq.weather,
                            "length_m": gt.path_length_m(),
-                           "open_loop": {**trajectory_metrics(gt, runs["smoothed"].open_loop),
+                           "open_loop": {**trajectory_metrics(gt, open_loop),
                                          **relative_pose_consistency(rel, model.cfg.graph)}}
     for name, run in runs.items():
         m = trajectory_metrics(gt, run.smoothed)
@@ -205,7 +215,6 @@ def _evaluate_imu_only(seq: BoreasSequence, cfg: Config) -> dict[str, Any]:
     """IMU dead reckoning: an open-loop trajectory only (nothing to smooth it with)."""
     from hybrid.baselines.imu_dead_reckoning import imu_dead_reckoning
     from hybrid.data.frames import build_frames
-    from hybrid.pipeline.inference import ground_truth_trajectory
 
     frames = build_frames(seq, cfg.data)
     stamps = np.unique([f.t0_us for f in frames] + [f.t1_us for f in frames]).astype(np.int64)
@@ -303,14 +312,16 @@ def format_results(results: dict[str, dict[str, Any]]) -> tuple[str, dict[str, s
 def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str | Path,
              split: str = "test", use_gnss: bool = True, overrides: tuple[str, ...] = (),
              config_path: str | Path | None = None, device: str | None = None,
-             mode: str = "batch", plots: bool = True, cache_dir: str | Path | None = None) -> str:
+             mode: str = "batch", plots: bool = True, cache_dir: str | Path | None = None,
+             open_loop_only: bool = False) -> str:
     """Evaluate every model on every sequence of ``data_dir/split`` (or ``data_dir``); with
     ``plots``, per-sequence trajectory and attention-mask plots go to ``OUT/plots/<model>/``.
 
     With ``cache_dir``, each model's relative poses per sequence are kept in
     ``cache_dir/<model>/<sequence>.npz`` and reused while the network weights, the data/model
     settings and the frames are the same: a rerun with other graph settings (``--set graph.…``)
-    then costs only the factor graph."""
+    then costs only the factor graph. With ``open_loop_only`` no factor graph runs (the
+    open-loop rows only: a quick screen of networks)."""
     data_dir = Path(data_dir)
     root = data_dir / split if (data_dir / split).is_dir() else data_dir
     seqs = find_sequences(root)
@@ -323,7 +334,7 @@ def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str |
     for spec in checkpoints:
         model = _Model(str(spec), overrides, config_path, dev, train_dir=data_dir / "train")
         plot_dir = Path(out_dir) / "plots" / model.name if plots else None
-        per_seq = [evaluate_sequence(model, p, use_gnss, mode, plot_dir, cache_dir)
+        per_seq = [evaluate_sequence(model, p, use_gnss, mode, plot_dir, cache_dir, open_loop_only)
                    for p in tqdm(seqs, desc=f"evaluate {model.name}", unit="seq", disable=None)]
         name = model.name
         while name in results:

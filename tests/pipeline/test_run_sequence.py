@@ -253,6 +253,17 @@ def test_evaluate_cache_reuses_network_outputs(tiny_dataset, tiny_checkpoint, tm
     nees = [json.loads((tmp_path / d / "results.json").read_text())["tinynet"]["aggregate"]
             ["smoothed"]["nees"] for d in ("ev1", "ev3")]
     assert inflated != first and nees[1] < nees[0]  # wider factors, smaller NEES
+    # --open-loop-only: no factor graph, the same open-loop row as the full evaluation
+    def no_graph(*args, **kwargs):
+        raise AssertionError("the factor graph ran although --open-loop-only")
+
+    monkeypatch.setattr(ev, "smooth", no_graph)
+    evaluate([ckpt], tiny_dataset, tmp_path / "ev5", split="val", plots=True, cache_dir=cache,
+             open_loop_only=True)
+    only = json.loads((tmp_path / "ev5" / "results.json").read_text())["tinynet"]["aggregate"]
+    full = json.loads((tmp_path / "ev1" / "results.json").read_text())["tinynet"]["aggregate"]
+    assert set(only) == {"open_loop"} and only["open_loop"] == full["open_loop"]
+    assert list((tmp_path / "ev5" / "plots" / "tinynet").glob("*_trajectories.png"))
     # a truncated cache file is recomputed (here: by the network, which is switched off)
     files[0].write_bytes(files[0].read_bytes()[:100])
     with pytest.raises(AssertionError, match="the network ran"):
