@@ -81,9 +81,11 @@ def photometric_flow_loss(camera: torch.Tensor, flow: torch.Tensor, frame_valid:
     flow_px = flow_px * (FLOW_DOWNSAMPLE / scale)
 
     warped, inside = warp(img1, flow_px)
+    valid = torch.ones(batch * n_frames, 1, 1, 1, dtype=inside.dtype, device=inside.device)
     if frame_valid is not None:
         check_shape("frame_valid", frame_valid, (batch, n_frames), "(B, W)")
-        inside = inside * frame_valid.reshape(-1, 1, 1, 1).to(inside.dtype)
+        valid = frame_valid.reshape(-1, 1, 1, 1).to(inside.dtype)
+        inside = inside * valid
     denom = inside.sum()
     if float(denom) == 0.0:
         return flow.sum() * 0.0  # keeps the graph connected
@@ -95,5 +97,6 @@ def photometric_flow_loss(camera: torch.Tensor, flow: torch.Tensor, frame_valid:
 
     fu, fv = _gradients(flow_px)
     edge = torch.exp(-10.0 * (gu0.abs() + gv0.abs()))
-    smooth = ((fu.abs() + fv.abs()).sum(1, keepdim=True) * edge).mean()
+    smooth_map = (fu.abs() + fv.abs()).sum(1, keepdim=True) * edge * valid
+    smooth = smooth_map.sum() / (valid.sum() * smooth_map[0].numel())
     return photo + grad + smooth_weight * smooth

@@ -34,7 +34,8 @@ from hybrid.pipeline.inference import (compose_open_loop, ground_truth_trajector
                                        predict_sequence, resolve_device)
 from hybrid.pipeline.run_sequence import _write_text_atomic
 from hybrid.pipeline.smoothing import (GnssOptions, pose_errors, pose_nees,
-                                       relative_pose_consistency, smooth, trajectory_metrics)
+                                       relative_pose_consistency, smooth, state_stamps,
+                                       trajectory_metrics)
 from hybrid.pipeline.sources import (RelativePoses, load_relative_poses, save_relative_poses,
                                      source_id)
 from hybrid.report import NEES_NOTE, markdown_table
@@ -176,8 +177,7 @@ def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str =
     rel = model.cached_relative_poses(seq, cache_dir)
     runs = {}
     if open_loop_only:
-        stamps = np.unique([f.t0_us for f in rel.frames] + [f.t1_us for f in rel.frames]).astype(np.int64)
-        gt = ground_truth_trajectory(seq, stamps, "radar")
+        gt = ground_truth_trajectory(seq, state_stamps(rel.frames), "radar")
         open_loop = compose_open_loop(rel.frames, rel.pose, T_w_0=gt.T_world_sensor[0])
     else:
         runs["smoothed"] = smooth(seq, rel, model.cfg.data, model.cfg.graph, mode)
@@ -217,7 +217,7 @@ def _evaluate_imu_only(seq: BoreasSequence, cfg: Config) -> dict[str, Any]:
     from hybrid.data.frames import build_frames
 
     frames = build_frames(seq, cfg.data)
-    stamps = np.unique([f.t0_us for f in frames] + [f.t1_us for f in frames]).astype(np.int64)
+    stamps = state_stamps(frames)
     gt = ground_truth_trajectory(seq, stamps, "radar")
     est = imu_dead_reckoning(seq, stamps, cfg.graph)
     return {"sequence": seq.name, "weather": seq.weather, "length_m": gt.path_length_m(),

@@ -115,13 +115,18 @@ def _graph_config(cfg: GraphConfig, sequence: BoreasSequence, mode: str, gnss: G
     return dataclasses.replace(cfg, **changes)
 
 
+def state_stamps(frames) -> np.ndarray:
+    """The sorted unique scan stamps ``t0_us`` / ``t1_us`` of the frames [µs, int64]: one graph
+    state (and one trajectory pose) per stamp."""
+    return np.unique(np.array([f.t0_us for f in frames] + [f.t1_us for f in frames], dtype=np.int64))
+
+
 def smooth(sequence: BoreasSequence, rel: RelativePoses, data_cfg: DataConfig,
            graph_cfg: GraphConfig, mode: str = "batch", gnss: GnssOptions | None = None,
            use_imu: bool = True) -> SmoothingOutput:
     """Open-loop composition and factor-graph smoothing of one sequence's relative poses."""
     frames = rel.frames
-    stamps = np.unique(np.array([f.t0_us for f in frames] + [f.t1_us for f in frames],
-                                dtype=np.int64))
+    stamps = state_stamps(frames)
     gt = ground_truth_trajectory(sequence, stamps, "radar")
     T_b_r = sequence.calib.T_applanix_radar
     T_w_b0 = gt.T_world_sensor[0] @ inverse(T_b_r)
@@ -181,8 +186,9 @@ def relative_pose_consistency(rel: RelativePoses, graph_cfg: GraphConfig) -> dic
     Unlike the smoothed NEES, which tests the marginals of whole trajectories (and so also whether
     frame errors are independent), this tests each frame's covariance alone.
     """
+    undefined = {"nees": float("nan"), "cov_1sigma": float("nan"), "cov_2sigma": float("nan")}
     if not rel.frames:
-        return {"nees": float("nan"), "cov_1sigma": float("nan"), "cov_2sigma": float("nan")}
+        return undefined
     target = np.stack([f.target for f in rel.frames])
     err = np.asarray(rel.pose, dtype=float) - target
     err[:, 3:] = (err[:, 3:] + np.pi) % (2 * np.pi) - np.pi
@@ -199,7 +205,7 @@ def relative_pose_consistency(rel: RelativePoses, graph_cfg: GraphConfig) -> dic
             continue
         z.append(np.abs(e) / np.sqrt(np.diag(used)))
     if not nees_vals:
-        return {"nees": float("nan"), "cov_1sigma": float("nan"), "cov_2sigma": float("nan")}
+        return undefined
     z_all = np.concatenate(z)
     return {"nees": float(np.mean(nees_vals)), "cov_1sigma": float(np.mean(z_all <= 1.0)),
             "cov_2sigma": float(np.mean(z_all <= 2.0))}
