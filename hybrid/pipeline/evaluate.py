@@ -30,12 +30,12 @@ from hybrid.config import Config, config_to_dict, load_config
 from hybrid.data.sequence import BoreasSequence, find_sequences
 from hybrid.errors import DataError
 from hybrid.geometry import inverse
-from hybrid.pipeline.inference import (compose_open_loop, ground_truth_trajectory, load_model,
-                                       predict_sequence, resolve_device)
+from hybrid.pipeline.inference import (ground_truth_trajectory, load_model, predict_sequence,
+                                       resolve_device)
 from hybrid.pipeline.run_sequence import _write_text_atomic
 from hybrid.pipeline.smoothing import (GnssOptions, pose_errors, pose_nees,
                                        relative_pose_consistency, smooth, state_stamps,
-                                       trajectory_metrics)
+                                       trajectory_metrics, truth_and_open_loop)
 from hybrid.pipeline.sources import (RelativePoses, load_relative_poses, save_relative_poses,
                                      source_id)
 from hybrid.report import NEES_NOTE, markdown_table
@@ -177,8 +177,7 @@ def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str =
     rel = model.cached_relative_poses(seq, cache_dir)
     runs = {}
     if open_loop_only:
-        gt = ground_truth_trajectory(seq, state_stamps(rel.frames), "radar")
-        open_loop = compose_open_loop(rel.frames, rel.pose, T_w_0=gt.T_world_sensor[0])
+        gt, open_loop = truth_and_open_loop(seq, rel)
     else:
         runs["smoothed"] = smooth(seq, rel, model.cfg.data, model.cfg.graph, mode)
         if use_gnss:

@@ -121,13 +121,20 @@ def state_stamps(frames) -> np.ndarray:
     return np.unique(np.array([f.t0_us for f in frames] + [f.t1_us for f in frames], dtype=np.int64))
 
 
+def truth_and_open_loop(sequence: BoreasSequence, rel: RelativePoses) -> tuple[Trajectory, Trajectory]:
+    """Ground truth at the states' stamps, and the relative poses composed from its first pose
+    (the open-loop trajectory): what every evaluation compares, with or without smoothing."""
+    gt = ground_truth_trajectory(sequence, state_stamps(rel.frames), "radar")
+    return gt, compose_open_loop(rel.frames, rel.pose, T_w_0=gt.T_world_sensor[0])
+
+
 def smooth(sequence: BoreasSequence, rel: RelativePoses, data_cfg: DataConfig,
            graph_cfg: GraphConfig, mode: str = "batch", gnss: GnssOptions | None = None,
            use_imu: bool = True) -> SmoothingOutput:
     """Open-loop composition and factor-graph smoothing of one sequence's relative poses."""
     frames = rel.frames
-    stamps = state_stamps(frames)
-    gt = ground_truth_trajectory(sequence, stamps, "radar")
+    gt, open_loop = truth_and_open_loop(sequence, rel)
+    stamps = gt.t_us
     T_b_r = sequence.calib.T_applanix_radar
     T_w_b0 = gt.T_world_sensor[0] @ inverse(T_b_r)
     meas = body_measurements(rel, sequence, data_cfg)
@@ -148,7 +155,6 @@ def smooth(sequence: BoreasSequence, rel: RelativePoses, data_cfg: DataConfig,
         raise GraphError(f"{sequence.name}: smoothing failed: {err}") from err
     graph_seconds = time.perf_counter() - t_start
     smoothed = Trajectory(t_us=result.t_us, T_world_sensor=result.T_w_b @ T_b_r)
-    open_loop = compose_open_loop(frames, rel.pose, T_w_0=gt.T_world_sensor[0])
     return SmoothingOutput(ground_truth=gt, open_loop=open_loop, smoothed=smoothed,
                            smoothed_result=result, graph_seconds=graph_seconds, gnss_fixes=fixes)
 
