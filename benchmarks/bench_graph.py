@@ -4,7 +4,8 @@ Prints, for IMU (200 Hz) + learned between factors (+ 1 Hz GNSS), the per-frame 
 ``IncrementalSmoother.add_state`` (full ISAM2 and fixed-lag), and the batch LM solve time (plus
 marginals) for ``--batch-states`` states, against the 250 ms real-time budget of 4 Hz radar.
 
-    OMP_NUM_THREADS=1 python benchmarks/bench_graph.py [--frames 400] [--batch-states 1000]
+    OMP_NUM_THREADS=1 python benchmarks/bench_graph.py [--frames 400] [--batch-states 1000] \
+        [--error-correlation 0.8 --error-time-constant-s 2]   # correlated learned errors
 
 The trajectory generator is the graph tests' perturbed-ground-truth helper (tests/graphs/).
 """
@@ -85,11 +86,19 @@ def main() -> None:
     ap.add_argument("--lag-s", type=float, default=10.0, help="fixed-lag window [s]")
     ap.add_argument("--no-gnss", action="store_true")
     ap.add_argument("--accuracy", action="store_true", help="also print the accuracy numbers")
+    ap.add_argument("--error-correlation", type=float, default=0.0,
+                    help="graph.learned_error_correlation (0: independent learned factors)")
+    ap.add_argument("--error-time-constant-s", type=float, default=2.0,
+                    help="graph.learned_error_time_constant_s")
     args = ap.parse_args()
     if args.accuracy:
         accuracy()
 
-    cfg = GraphConfig()
+    cfg = GraphConfig(learned_error_correlation=args.error_correlation,
+                      learned_error_time_constant_s=args.error_time_constant_s)
+    if args.error_correlation > 0:
+        print(f"learned errors: share {args.error_correlation:g} correlated, "
+              f"time constant {args.error_time_constant_s:g} s")
     print(f"budget per 4 Hz frame: {BUDGET_MS:.0f} ms; IMU 200 Hz, between factors"
           f"{'' if args.no_gnss else ', GNSS 1 Hz'}")
     truth = make_truth(args.frames / RADAR_HZ, cfg, seed=1)

@@ -84,6 +84,14 @@ class GraphConfig:
     learned_cov_scale: float = 1.0  # multiplies each predicted covariance
     learned_sigma_floor_rot_rad: float = 0.0  # [rad] added in quadrature per rotation axis
     learned_sigma_floor_trans_m: float = 0.0  # [m] added in quadrature per translation axis
+    # A network's frame errors are correlated in time (it misjudges the speed or the turn rate
+    # for seconds in a row), which independent between factors cannot say: the smoother then
+    # trusts the sum of many frames far too much. learned_error_correlation = c > 0 splits each
+    # learned covariance S into a white part (1 - c) S and a correlated part c S, a first-order
+    # Gauss-Markov error state E(k) per relative pose with time constant
+    # learned_error_time_constant_s (autocorrelation exp(-dt / tau)). 0 = independent factors.
+    learned_error_correlation: float = 0.0  # in [0, 1)
+    learned_error_time_constant_s: float = 2.0  # [s]
 
     # --- solver ---
     solver: SolverKind = SolverKind.INCREMENTAL
@@ -119,6 +127,7 @@ class GraphConfig:
             "prior_gyro_bias_sigma_rps": self.prior_gyro_bias_sigma_rps,
             "robust_k": self.robust_k,
             "learned_cov_scale": self.learned_cov_scale,
+            "learned_error_time_constant_s": self.learned_error_time_constant_s,
         }
         if self.gnss_sigma_m is not None:
             positive["gnss_sigma_m"] = self.gnss_sigma_m
@@ -136,6 +145,9 @@ class GraphConfig:
         for name, value in non_negative.items():
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"graph.{name}: expected a finite number >= 0, got {value}")
+        if not (math.isfinite(self.learned_error_correlation) and 0.0 <= self.learned_error_correlation < 1.0):
+            raise ValueError(f"graph.learned_error_correlation: expected a number in [0, 1), "
+                             f"got {self.learned_error_correlation}")
         if len(self.gnss_lever_arm_m) != 3 or not all(math.isfinite(v) for v in self.gnss_lever_arm_m):
             raise ValueError(f"graph.gnss_lever_arm_m: expected 3 finite numbers [m], "
                              f"got {self.gnss_lever_arm_m}")

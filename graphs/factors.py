@@ -1,7 +1,8 @@
 """One small ``add_*`` function per factor type (house rule 10).
 
 Keys: ``X(k)`` pose (Pose3, body in world), ``V(k)`` velocity (world frame, m/s), ``B(k)`` IMU
-bias (``[acc, gyro]``). Every function appends to ``graph`` (hence ``add_``) and returns nothing.
+bias (``[acc, gyro]``), ``E(k)`` the correlated part of the error of the relative pose that
+ends at state k (6-vector, ``[rot, trans]`` tangent, only with ``graph.learned_error_correlation``). Every function appends to ``graph`` (hence ``add_``) and returns nothing.
 Noise models are built here from sigmas in physical units.
 """
 from __future__ import annotations
@@ -10,7 +11,7 @@ from typing import Optional
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import B, V, X
+from gtsam.symbol_shorthand import B, E, V, X
 
 from graphs.config import GraphConfig, RobustKernel
 from graphs.types import check_covariance, check_finite, check_pose, check_shape
@@ -93,6 +94,60 @@ def add_between(graph: gtsam.NonlinearFactorGraph, i: int, j: int, T_i_j: np.nda
     cov = check_covariance(f"between X({i})-X({j}) cov_rot_trans", cov_rot_trans)
     noise = robust(gtsam.noiseModel.Gaussian.Covariance(cov), kernel, k)
     graph.add(gtsam.BetweenFactorPose3(X(i), X(j), gtsam.Pose3(T_i_j), noise))
+
+
+def add_between_correlated(graph: gtsam.NonlinearFactorGraph, i: int, j: int, T_i_j: np.ndarray,
+                           cov_white: np.ndarray, kernel: RobustKernel = RobustKernel.NONE,
+                           k: float = 1.345) -> None:
+    """Relative pose ``X(i) -> X(j)`` whose error has a correlated part, the state ``E(j)``.
+
+    Residual ``Log(T_i_j^-1 @ X(i)^-1 @ X(j)) - E(j) ~ N(0, cov_white)``: the between factor's
+    error less its correlated part (:func:`add_error_chain` links the ``E``). The pose Jacobians
+    are those of GTSAM's own ``BetweenFactorPose3``, read from its linearisation.
+    """
+    T_i_j = check_pose(f"between X({i})-X({j}) T_i_j", T_i_j)
+    cov = check_covariance(f"between X({i})-X({j}) white cov_rot_trans", cov_white)
+    plain = gtsam.BetweenFactorPose3(X(i), X(j), gtsam.Pose3(T_i_j), gtsam.noiseModel.Unit.Create(6))
+    key_e = E(j)
+
+    def error(this: gtsam.CustomFactor, values: gtsam.Values, H: Optional[list]) -> np.ndarray:
+        A, b = plain.linearize(values).jacobian()  # unit noise: A = [dX(i) | dX(j)], b = -error
+        if H is not None:
+            H[0] = A[:, :6]
+            H[1] = A[:, 6:]
+            H[2] = -np.eye(6)
+        return -b - values.atVector(key_e)
+
+    noise = robust(gtsam.noiseModel.Gaussian.Covariance(cov), kernel, k)
+    graph.add(gtsam.CustomFactor(noise, [X(i), X(j), key_e], error))
+
+
+def add_error_prior(graph: gtsam.NonlinearFactorGraph, j: int, cov: np.ndarray) -> None:
+    """Start of a chain of correlated errors: ``E(j) ~ N(0, cov)``."""
+    cov = check_covariance(f"error prior E({j})", cov)
+    graph.add(gtsam.PriorFactorVector(E(j), np.zeros(6), gtsam.noiseModel.Gaussian.Covariance(cov)))
+
+
+def add_error_chain(graph: gtsam.NonlinearFactorGraph, i: int, j: int, phi: float,
+                    cov_drive: np.ndarray) -> None:
+    """First-order Gauss-Markov step ``E(j) - phi E(i) ~ N(0, cov_drive)``, ``0 <= phi < 1``.
+
+    With ``cov_drive = (1 - phi^2) C`` the process keeps the stationary covariance ``C``.
+    """
+    phi = float(phi)
+    if not 0.0 <= phi < 1.0:
+        raise ValueError(f"error chain E({i})-E({j}): expected 0 <= phi < 1, got {phi}")
+    cov = check_covariance(f"error chain E({i})-E({j}) drive", cov_drive)
+    key_i, key_j = E(i), E(j)
+    H_i, H_j = -phi * np.eye(6), np.eye(6)
+
+    def error(this: gtsam.CustomFactor, values: gtsam.Values, H: Optional[list]) -> np.ndarray:
+        if H is not None:
+            H[0] = H_i
+            H[1] = H_j
+        return values.atVector(key_j) - phi * values.atVector(key_i)
+
+    graph.add(gtsam.CustomFactor(gtsam.noiseModel.Gaussian.Covariance(cov), [key_i, key_j], error))
 
 
 def add_imu(graph: gtsam.NonlinearFactorGraph, i: int, j: int,

@@ -4,7 +4,9 @@ One state per stamp (a radar scan, 4 Hz in Boreas). Between consecutive states t
 the learned relative pose (a between factor) and, when IMU data is used, a combined IMU factor;
 GNSS fixes attach to the nearest state or interpolate between the two around them. The first
 state has priors (pose, and velocity + bias with IMU). Without IMU (``use_imu=False``) only the
-poses exist, and velocity and bias in the results are NaN.
+poses exist, and velocity and bias in the results are NaN. With
+``graph.learned_error_correlation`` the learned relative poses also carry error states E(k)
+(:class:`CorrelatedErrors`).
 
 Building (``build_graph`` / ``IncrementalSmoother.add_state``), solving (``solve_batch``, the
 ISAM2 update) and reporting (``result_from_values``) are separate.
@@ -13,12 +15,13 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import B, V, X
+from gtsam.symbol_shorthand import B, E, V, X
 
 from graphs import factors
 from graphs.config import BatchInit, GnssAttach, GraphConfig, SolverKind
@@ -108,12 +111,48 @@ def _imu_for_interval(imu: Optional[ImuSamples], t0_us: int, t1_us: int, bias: g
         return None
 
 
-def _add_interval(graph: gtsam.NonlinearFactorGraph, i: int, j: int, dt_s: float,
-                  rel: Optional[RelativePoseMeasurement],
+class CorrelatedErrors:
+    """The chain of correlated learned-pose errors ``E(k)`` (``graph.learned_error_correlation``).
+
+    Each relative pose ending at state j gets a white between factor with ``(1 - c) S`` and the
+    error state ``E(j)``, linked to the previous one by ``phi = exp(-dt / tau)`` over the time
+    between them (an interval without relative pose just lengthens that time); the first, or
+    one whose predecessor has left a fixed-lag window, starts with the prior ``N(0, c S)``.
+    """
+
+    def __init__(self, cfg: GraphConfig) -> None:
+        self.cfg = cfg
+        self.last: Optional[tuple[int, int]] = None  # (state, t_us) of the latest E
+        self.states: set[int] = set()
+
+    def add(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, i: int, j: int, t_j_us: int,
+            rel: RelativePoseMeasurement, max_link_s: float = math.inf) -> None:
+        cfg, c = self.cfg, self.cfg.learned_error_correlation
+        cov = factors.learned_covariance(rel.cov_rot_trans, cfg)
+        factors.add_between_correlated(graph, i, j, rel.T_i_j, (1.0 - c) * cov, cfg.robust_kernel, cfg.robust_k)
+        gap_s = math.inf if self.last is None else (t_j_us - self.last[1]) / US_PER_S
+        if self.last is not None and gap_s <= max_link_s:
+            phi = math.exp(-gap_s / cfg.learned_error_time_constant_s)
+            factors.add_error_chain(graph, self.last[0], j, phi, (1.0 - phi * phi) * c * cov)
+        else:
+            factors.add_error_prior(graph, j, c * cov)
+        values.insert(E(j), np.zeros(6))
+        self.last = (j, int(t_j_us))
+        self.states.add(j)
+
+
+def _add_interval(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, i: int, j: int, t_j_us: int,
+                  dt_s: float, rel: Optional[RelativePoseMeasurement],
                   pim: Optional[gtsam.PreintegratedCombinedMeasurements], cfg: GraphConfig,
-                  use_imu: bool) -> None:
-    """Factors between consecutive states i and j: learned relative pose, IMU (or its bridge)."""
-    if rel is not None:
+                  use_imu: bool, errors: Optional[CorrelatedErrors], max_link_s: float = math.inf) -> None:
+    """Factors between consecutive states i and j: learned relative pose, IMU (or its bridge).
+
+    ``errors`` (when the learned errors are modelled as correlated) adds the relative pose with
+    its error state ``E(j)`` (inserted into ``values``); else it is a plain between factor.
+    """
+    if rel is not None and errors is not None:
+        errors.add(graph, values, i, j, t_j_us, rel, max_link_s)
+    elif rel is not None:
         factors.add_between(graph, i, j, rel.T_i_j, factors.learned_covariance(rel.cov_rot_trans, cfg),
                             cfg.robust_kernel, cfg.robust_k)
     if use_imu:
@@ -205,6 +244,7 @@ def build_graph(t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement], 
     params = make_preintegration_params(cfg, gravity_mps2) if use_imu else None
     graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
     _add_first_state(graph, values, init, cfg, use_imu)
+    errors = CorrelatedErrors(cfg) if cfg.learned_error_correlation > 0 else None
     T_w, vel_w, bias = init.T_w_b, init.vel_w, make_bias(init.bias)
     pos_w = [init.T_w_b[:3, 3]]
     vel_guess: list[np.ndarray] = [init.vel_w]
@@ -222,7 +262,7 @@ def build_graph(t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement], 
         pim = _imu_for_interval(imu, int(t_us[i]), int(t_us[j]), bias, params, cfg) if use_imu else None
         if rel is None and pim is None and j not in reaching:
             raise ValueError(f"state {j} at t={int(t_us[j])} us has neither a relative pose nor IMU data")
-        _add_interval(graph, i, j, dt_s, rel, pim, cfg, use_imu)
+        _add_interval(graph, values, i, j, int(t_us[j]), dt_s, rel, pim, cfg, use_imu, errors)
         T_w, vel_w = _predict(T_w, vel_w, bias, dt_s, rel, pim, prefer_imu_velocity=False)
         if rel is None and pim is None:  # only a skipping relative pose reaches state j
             m, rel_mj = reaching[j]
@@ -347,6 +387,8 @@ class BatchSmoother:
             if imu is not None:
                 values.insert(V(k), start.vel_w[k])
                 values.insert(B(k), make_bias(start.bias[k]))
+            if composed.exists(E(k)):  # correlated-error states: linear, zero is a fine start
+                values.insert(E(k), composed.atVector(E(k)))
         if values.size() != composed.size():  # same variables as the graph, or LM cannot start
             raise ValueError(f"batch_init=incremental: {values.size()} initial values for a graph "
                              f"with {composed.size()} variables")
@@ -386,6 +428,7 @@ class IncrementalSmoother:
         self._vel: list[np.ndarray] = [init.vel_w]
         self._bias: list[np.ndarray] = [init.bias]
         self._cov: list[np.ndarray] = [np.full((6, 6), np.nan)]
+        self._errors = CorrelatedErrors(cfg) if cfg.learned_error_correlation > 0 else None
         graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
         _add_first_state(graph, values, init, cfg, self.use_imu)
         self._update(graph, values, 0)
@@ -393,7 +436,10 @@ class IncrementalSmoother:
     # -- internals -----------------------------------------------------------------------------
 
     def _keys(self, k: int) -> list[int]:
-        return [X(k), V(k), B(k)] if self.use_imu else [X(k)]
+        keys = [X(k), V(k), B(k)] if self.use_imu else [X(k)]
+        if self._errors is not None and k in self._errors.states:
+            keys.append(E(k))
+        return keys
 
     def _in_window(self, k: int) -> bool:
         if not self._lag:
@@ -476,7 +522,10 @@ class IncrementalSmoother:
         if rel_pose is None and pim is None:
             raise ValueError(f"add_state: state at t={t_us} us has neither a relative pose nor IMU data")
         graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
-        _add_interval(graph, i, j, dt_s, rel_pose, pim, self.cfg, self.use_imu)
+        # Fixed lag: an error state older than the window is marginalised; start a new chain.
+        max_link_s = self.cfg.fixed_lag_s - 1e-6 if self._lag else math.inf
+        _add_interval(graph, values, i, j, t_us, dt_s, rel_pose, pim, self.cfg, self.use_imu, self._errors,
+                      max_link_s)
         T_w_j, vel_w_j = _predict(self._T[i], self._vel[i], bias_i, dt_s, rel_pose, pim,
                                   prefer_imu_velocity=True)
         values.insert(X(j), gtsam.Pose3(T_w_j))

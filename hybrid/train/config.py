@@ -4,6 +4,28 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 
+# The top-level modules of network.RaciNet that staged training can copy from a checkpoint.
+MODEL_MODULES = ("radar_encoder", "camera_encoder", "imu_encoder", "fusion", "temporal", "pose_head",
+                 "covariance_head")
+
+
+def split_init_entry(entry: str, default_modules: tuple[str, ...]) -> tuple[str, tuple[str, ...]]:
+    """``"PATH"`` -> ``(PATH, default_modules)``; ``"PATH:mod+mod"`` -> ``(PATH, (mod, mod))``.
+
+    The text after the last ``:`` is a module list only when it looks like one (no path
+    separator), so a path that itself holds a ``:`` still works without a list.
+    """
+    path, sep, tail = entry.rpartition(":")
+    if not sep or not path or "/" in tail or "\\" in tail or tail.endswith((".pt", ".pth")):
+        return entry, default_modules
+    modules = tuple(m.strip() for m in tail.split("+") if m.strip())
+    unknown = [m for m in modules if m not in MODEL_MODULES]
+    if unknown or not modules:
+        raise ValueError(f"train.init_from entry {entry!r}: unknown module(s) {unknown or [tail]} after ':'; "
+                         f"expected some of {list(MODEL_MODULES)}")
+    return path, modules
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """Settings of ``hybrid train``.
@@ -29,7 +51,11 @@ class TrainConfig:
     init_from: checkpoints whose ``init_modules`` weights start this run (empty = random init);
         staged training, e.g. encoders pretrained by single-sensor runs (an IMU-only run is
         ~100x cheaper per window than the full model). Each module may come from one of them;
-        modules none has keep their random init; ignored with ``--resume``.
+        modules none has keep their random init; ignored with ``--resume``. An entry
+        ``PATH:module+module`` takes only those modules from that checkpoint (instead of
+        ``init_modules``), e.g. ``[runs/camera-photo/best.pt:camera_encoder,
+        runs/raci/best.pt:radar_encoder+imu_encoder+fusion+temporal+pose_head+covariance_head]``
+        to fine-tune a trained model with another run's camera encoder.
     """
 
     lr: float = 1e-4
@@ -63,11 +89,12 @@ class TrainConfig:
         for name in ("batch_size", "epochs", "val_chunk", "log_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"train.{name} must be >= 1, got {getattr(self, name)}")
-        known = ("radar_encoder", "camera_encoder", "imu_encoder", "fusion", "temporal", "pose_head",
-                 "covariance_head")
-        unknown = [m for m in self.init_modules if m not in known]
+        unknown = [m for m in self.init_modules if m not in MODEL_MODULES]
         if unknown:
-            raise ValueError(f"train.init_modules: unknown module(s) {unknown}; expected some of {list(known)}")
+            raise ValueError(f"train.init_modules: unknown module(s) {unknown}; "
+                             f"expected some of {list(MODEL_MODULES)}")
+        for entry in self.init_from:
+            split_init_entry(entry, self.init_modules)  # raises on an unknown module
         for name in ("aux_radar_weight", "aux_radar_match_weight", "aux_camera_photometric_weight"):
             if getattr(self, name) < 0:
                 raise ValueError(f"train.{name} must be >= 0, got {getattr(self, name)}")

@@ -33,6 +33,7 @@ from hybrid.errors import CheckpointError, DataError
 from hybrid.metrics import kitti_metrics
 from hybrid.pipeline.inference import compose_open_loop, ground_truth_trajectory, predict_sequence
 from hybrid.train.checkpoint import load_checkpoint, load_model_state, save_checkpoint
+from hybrid.train.config import split_init_entry
 from hybrid.train.distributed import DistContext, pick_device
 from network.losses import format_loss_weights, loss_weights, raci_loss
 from network.raci_net import RaciNet
@@ -208,12 +209,19 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
     set_output_normalisation(model, targets)
     if tc.init_from and not resume:
         source: dict[str, str] = {}
-        for init_path in tc.init_from:
-            for module in init_modules_from(model, Path(init_path), tc.init_modules):
+        for entry in tc.init_from:
+            init_path, modules = split_init_entry(entry, tc.init_modules)
+            copied = init_modules_from(model, Path(init_path), modules)
+            if modules != tc.init_modules and len(copied) < len(modules):
+                # an explicit PATH:module list is a promise, not a filter
+                missing = [m for m in modules if m not in copied]
+                raise CheckpointError(f"train.init_from {init_path}: {missing} not in both the checkpoint "
+                                      "and this model")
+            for module in copied:
                 if module in source:
                     raise CheckpointError(f"train.init_from: {module} is in both {source[module]} "
                                           f"and {init_path}; list it in one checkpoint only "
-                                          "(or narrow train.init_modules)")
+                                          "(narrow it with PATH:module+module or train.init_modules)")
                 source[module] = init_path
         if ctx.is_main:
             log.info("initialised %s", ", ".join(f"{m} from {p}" for m, p in source.items()))

@@ -205,6 +205,39 @@ def test_training_starts_from_pretrained_encoders(tmp_path, tiny_dataset):
         train(twice, tiny_dataset, tmp_path / "twice")
 
 
+def test_init_from_entry_with_a_module_list(tmp_path, tiny_dataset):
+    """PATH:module+module takes only those modules from that checkpoint, so one trained model
+    and another run's encoder can start a fine-tune; a listed module the checkpoint lacks, or an
+    unknown name, is an error."""
+    from hybrid.errors import ConfigError
+    from hybrid.train.config import split_init_entry
+
+    assert split_init_entry("runs/a/best.pt", ("imu_encoder",)) == ("runs/a/best.pt", ("imu_encoder",))
+    assert split_init_entry("runs/a/best.pt:fusion+pose_head", ()) == ("runs/a/best.pt", ("fusion", "pose_head"))
+    assert split_init_entry("C:/runs/best.pt", ()) == ("C:/runs/best.pt", ())  # a drive, not a list
+    with pytest.raises(ValueError, match=r"'a.pt:lstm': unknown module\(s\) \['lstm'\]"):
+        split_init_entry("a.pt:lstm", ())
+    with pytest.raises(ConfigError, match=r"unknown module\(s\) \['fusoin'\]"):
+        tiny_config(train={"init_from": ["a.pt:fusoin"]})
+
+    full_model, full_path = _saved(tmp_path, "full.pt", tiny_config(), seed=5)
+    radar_model, radar_path = _saved(tmp_path, "radar.pt", tiny_config(model={"use_camera": False, "use_imu": False}), 6)
+    rest = "camera_encoder+imu_encoder+fusion+temporal+pose_head+covariance_head"
+    cfg = tiny_config(train={"epochs": 1, "lr": 1e-12,
+                             "init_from": [f"{radar_path}:radar_encoder", f"{full_path}:{rest}"]})
+    state = load_checkpoint(train(cfg, tiny_dataset, tmp_path / "mixed").last).model_state
+    for k, v in state.items():
+        if k.endswith("num_batches_tracked"):
+            continue
+        source = radar_model if k.startswith("radar_encoder.") else full_model
+        if k in source.state_dict() and v.is_floating_point():
+            torch.testing.assert_close(v, source.state_dict()[k], atol=1e-6, rtol=0, msg=k)
+    # the radar-only checkpoint has no camera encoder to give
+    bad = tiny_config(train={"epochs": 1, "init_from": [f"{radar_path}:radar_encoder+camera_encoder"]})
+    with pytest.raises(CheckpointError, match=r"radar.pt: \['camera_encoder'\] not in both the checkpoint and this model"):
+        train(bad, tiny_dataset, tmp_path / "bad")
+
+
 def test_training_with_the_radar_correspondence_loss(tmp_path, tiny_dataset):
     """train.aux_radar_match_weight adds the correspondence term to the objective (logged per
     epoch); 0 (the paper's objective, the default) leaves it out; negative weights are refused."""
