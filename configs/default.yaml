@@ -76,6 +76,7 @@ graph:  # factor graph (graphs/config.py GraphConfig; defaults shown)
   learned_sigma_floor_trans_m: 0.0
   learned_error_correlation: 0.0    # share c of each learned covariance that is correlated in time
   learned_error_time_constant_s: 2.0  # tau of that share (Gauss-Markov error states; 0 c: none)
+                                    # with c > 0, set batch_init_lag_s ~10 (full ISAM2 ~5x slower)
   solver: incremental               # batch | incremental
   batch_init: incremental           # batch LM starts from: incremental (an ISAM2 pass) | composed
   batch_init_lag_s: 0.0             # window of that ISAM2 pass [s]; 0: full (long drives: e.g. 10)

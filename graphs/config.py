@@ -90,6 +90,9 @@ class GraphConfig:
     # learned covariance S into a white part (1 - c) S and a correlated part c S, a first-order
     # Gauss-Markov error state E(k) per relative pose with time constant
     # learned_error_time_constant_s (autocorrelation exp(-dt / tau)). 0 = independent factors.
+    # Cost: full ISAM2 is ~5x slower with the error states (benchmarks/bench_graph.py), so a
+    # batch run should start from a windowed ISAM2 pass (batch_init_lag_s ~10 s); starting LM
+    # from the white-factor solution instead needed 62 LM iterations on a 1 km test drive.
     learned_error_correlation: float = 0.0  # in [0, 1)
     learned_error_time_constant_s: float = 2.0  # [s]
 

@@ -374,7 +374,8 @@ class BatchSmoother:
         """Initial values from an ISAM2 pass over the same measurements; ``composed`` (the
         open-loop start of :func:`build_graph`) where the incremental route cannot run."""
         t_us = _state_stamps(t_us)
-        if any(j != i + 1 for (i, j) in _match_relative(t_us, rel_poses)):
+        rel_by_ij = _match_relative(t_us, rel_poses)
+        if any(j != i + 1 for (i, j) in rel_by_ij):
             logger.info("batch_init=incremental: relative poses skip states; starting LM from the "
                         "composed relative poses")
             return composed
@@ -387,8 +388,12 @@ class BatchSmoother:
             if imu is not None:
                 values.insert(V(k), start.vel_w[k])
                 values.insert(B(k), make_bias(start.bias[k]))
-            if composed.exists(E(k)):  # correlated-error states: linear, zero is a fine start
-                values.insert(E(k), composed.atVector(E(k)))
+            if composed.exists(E(k)):
+                # Correlated-error state: its share c of the between error at the start poses
+                # (the best E for those poses, chain aside), so the start is self-consistent.
+                T_i_j = gtsam.Pose3(rel_by_ij[(k - 1, k)].T_i_j)
+                d = T_i_j.localCoordinates(gtsam.Pose3(start.T_w_b[k - 1]).between(gtsam.Pose3(start.T_w_b[k])))
+                values.insert(E(k), self.cfg.learned_error_correlation * np.asarray(d, dtype=float))
         if values.size() != composed.size():  # same variables as the graph, or LM cannot start
             raise ValueError(f"batch_init=incremental: {values.size()} initial values for a graph "
                              f"with {composed.size()} variables")
