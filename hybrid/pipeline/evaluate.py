@@ -33,9 +33,9 @@ from hybrid.geometry import inverse
 from hybrid.pipeline.inference import (ground_truth_trajectory, load_model, predict_sequence,
                                        resolve_device)
 from hybrid.pipeline.run_sequence import _write_text_atomic
-from hybrid.pipeline.smoothing import (GnssOptions, pose_errors, pose_nees,
-                                       relative_pose_consistency, smooth, state_stamps,
-                                       trajectory_metrics, truth_and_open_loop)
+from hybrid.pipeline.smoothing import (GnssOptions, fit_correlated_errors, frame_error_autocorrelation,
+                                       pose_errors, pose_nees, relative_pose_consistency, smooth,
+                                       state_stamps, trajectory_metrics, truth_and_open_loop)
 from hybrid.pipeline.sources import (RelativePoses, load_relative_poses, save_relative_poses,
                                      source_id)
 from hybrid.report import NEES_NOTE, markdown_table
@@ -202,6 +202,10 @@ def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str =
                            "length_m": gt.path_length_m(),
                            "open_loop": {**trajectory_metrics(gt, open_loop),
                                          **relative_pose_consistency(rel, model.cfg.graph)}}
+    if rel.frames:  # how correlated the frame errors are (for graph.learned_error_correlation)
+        acf = frame_error_autocorrelation(rel, model.cfg.graph)
+        out["open_loop"]["error_acf"] = [None if not np.isfinite(a) else float(a) for a in acf]
+        out["open_loop"]["frame_dt_s"] = float(np.median([(f.t1_us - f.t0_us) * 1e-6 for f in rel.frames]))
     for name, run in runs.items():
         m = trajectory_metrics(gt, run.smoothed)
         m["nees"] = pose_nees(run.smoothed_result, gt_body)
@@ -257,7 +261,29 @@ def aggregate(per_seq: list[dict[str, Any]]) -> dict[str, Any]:
                                     "sequences": len(xs)}
                                 for w, xs in sorted(by_weather.items())}
         agg[traj] = entry
+    acfs = [r["open_loop"]["error_acf"] for r in per_seq if r.get("open_loop", {}).get("error_acf")]
+    if acfs and "open_loop" in agg:
+        stacked = np.array(acfs, dtype=float)  # None (no pair at that lag) -> NaN
+        count = np.sum(np.isfinite(stacked), axis=0)
+        acf = np.where(count > 0, np.nansum(stacked, axis=0) / np.maximum(count, 1), np.nan)
+        dt_s = float(np.median([r["open_loop"]["frame_dt_s"] for r in per_seq if "frame_dt_s" in r["open_loop"]]))
+        c, tau = fit_correlated_errors(acf, dt_s)
+        agg["open_loop"]["error_correlation"] = {
+            "acf": [None if not np.isfinite(a) else float(a) for a in acf], "frame_dt_s": dt_s,
+            "fit_correlation": c, "fit_time_constant_s": tau}
     return agg
+
+
+ERROR_CORRELATION_NOTE = (
+    "Autocorrelation of the normalised frame errors (mean over the 6 axes; 0 = independent, as "
+    "plain between factors assume) and the white + Gauss-Markov fit c exp(-lag dt / tau): "
+    "candidates for --set graph.learned_error_correlation=c --set "
+    "graph.learned_error_time_constant_s=tau (pick on a validation split).")
+
+
+def _lag(ec: dict, lag: int) -> float | None:
+    acf = ec["acf"]
+    return acf[lag - 1] if lag <= len(acf) else None
 
 
 def _csv(rows: list[list[Any]], header: list[str]) -> str:
@@ -301,6 +327,13 @@ def format_results(results: dict[str, dict[str, Any]]) -> tuple[str, dict[str, s
     h_w = ["model", "trajectory", "weather", "t_err [%]", "r_err [deg/100m]", "ATE [m]",
            "sequences"]
     md += ["## Per weather", "", markdown_table(h_w, per_w), ""]
+    corr = [[model, *(_lag(ec, lag) for lag in (1, 4, 16)), ec["fit_correlation"], ec["fit_time_constant_s"]]
+            for model, r in results.items()
+            if (ec := r["aggregate"].get("open_loop", {}).get("error_correlation"))]
+    if corr:
+        md += ["## Frame-error correlation (open loop)", "",
+               markdown_table(["model", "ACF 1 frame", "ACF 4 frames", "ACF 16 frames",
+                               "fit c", "fit tau [s]"], corr), "", ERROR_CORRELATION_NOTE, ""]
     h_s = ["model", "sequence", "weather", "length [m]", "trajectory", "t_err [%]",
            "r_err [deg/100m]", "ATE [m]", "NEES"]
     csvs = {"per_sequence.csv": _csv(per_s, h_s), "per_length.csv": _csv(per_len, ["model", "trajectory"] + [str(L) for L in lengths]),

@@ -217,6 +217,70 @@ def relative_pose_consistency(rel: RelativePoses, graph_cfg: GraphConfig) -> dic
             "cov_2sigma": float(np.mean(z_all <= 2.0))}
 
 
+ERROR_ACF_LAGS = 40  # frames (10 s at 4 Hz): the lags of frame_error_autocorrelation
+
+
+def frame_error_autocorrelation(rel: RelativePoses, graph_cfg: GraphConfig,
+                                max_lag: int = ERROR_ACF_LAGS) -> np.ndarray:
+    """(max_lag,) autocorrelation of the normalised frame errors at lags 1..max_lag frames.
+
+    ``u = e / σ`` per axis (``e`` and ``σ`` as in :func:`relative_pose_consistency`), not
+    mean-removed (a persistent bias is a correlated error too), pairs taken only within runs of
+    consecutive frames; ``sum u_k u_k+l / sum u_k^2`` per axis, then the mean over the 6 axes.
+    NaN at lags with no pair. 0 everywhere for independent errors; what
+    ``graph.learned_error_correlation`` models (see :func:`fit_correlated_errors`).
+    """
+    out = np.full(max_lag, np.nan)
+    if not rel.frames:
+        return out
+    target = np.stack([f.target for f in rel.frames])
+    err = np.asarray(rel.pose, dtype=float) - target
+    err[:, 3:] = (err[:, 3:] + np.pi) % (2 * np.pi) - np.pi
+    order = np.r_[3, 4, 5, 0, 1, 2]
+    back = np.argsort(order)
+    sig = np.full_like(err, np.nan)
+    for k, cov in enumerate(np.asarray(rel.cov, dtype=float)):
+        used = learned_covariance(cov[np.ix_(order, order)], graph_cfg)[np.ix_(back, back)]
+        d = np.diag(used)
+        if np.all(np.isfinite(d)) and np.all(d > 0):
+            sig[k] = np.sqrt(d)
+    u = err / sig
+    # run id per frame: a new run after a gap in the chain or at an unusable frame
+    breaks = np.array([f.follows_gap for f in rel.frames])
+    bad = ~np.all(np.isfinite(u), axis=1)
+    run = np.cumsum(breaks | bad | np.r_[False, bad[:-1]])
+    u[bad] = 0.0
+    energy = np.sum(u**2, axis=0)
+    if not np.all(energy > 0):
+        return out
+    for lag in range(1, max_lag + 1):
+        if lag >= len(u):
+            break
+        same = (run[lag:] == run[:-lag]) & ~bad[lag:] & ~bad[:-lag]
+        if not same.any():
+            continue
+        out[lag - 1] = float(np.mean(np.sum(u[lag:][same] * u[:-lag][same], axis=0) / energy))
+    return out
+
+
+def fit_correlated_errors(acf: np.ndarray, dt_s: float) -> tuple[float, float]:
+    """``(c, tau_s)`` of the white + first-order Gauss-Markov error whose autocorrelation
+    ``c exp(-l dt / tau)`` (lags l = 1..) is closest to ``acf`` in least squares: the
+    ``graph.learned_error_correlation`` and ``learned_error_time_constant_s`` the data suggest.
+    NaN lags are ignored; ``(0, nan)`` when the errors are not positively correlated."""
+    acf = np.asarray(acf, dtype=float)
+    lags = np.arange(1, acf.size + 1) * float(dt_s)
+    ok = np.isfinite(acf)
+    if not ok.any() or not np.nanmax(acf) > 0:
+        return 0.0, float("nan")
+    c = np.linspace(0.0, 0.99, 100)[:, None, None]
+    tau = np.geomspace(0.05, 120.0, 200)[None, :, None]
+    model = c * np.exp(-lags[ok][None, None, :] / tau)
+    cost = np.sum((model - acf[ok][None, None, :]) ** 2, axis=2)
+    i, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
+    return float(c[i, 0, 0]), float(tau[0, j, 0])
+
+
 def trajectory_metrics(gt: Trajectory, est: Trajectory) -> dict:
     """KITTI (3-D; when the sequence is >= 100 m) and ATE of one trajectory."""
     out: dict = {}

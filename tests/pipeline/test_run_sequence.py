@@ -117,6 +117,62 @@ def test_relative_pose_consistency_known_answers(long_tiny_sequence):
     assert one["nees"] < 1e-12
 
 
+def test_frame_error_autocorrelation_recovers_a_gauss_markov_error(long_tiny_sequence):
+    """Frame errors from a white + Gauss-Markov process of known (c, tau): the measured
+    autocorrelation follows c phi^lag and the fit returns (c, tau); independent errors give ~0."""
+    import dataclasses
+
+    from hybrid.pipeline.smoothing import fit_correlated_errors, frame_error_autocorrelation
+    from hybrid.pipeline.sources import RelativePoses
+
+    cfg = tiny_config()
+    frames = build_frames(BoreasSequence(long_tiny_sequence, cfg.data), cfg.data)
+    frames = [dataclasses.replace(f, follows_gap=False) for f in frames * 80]
+    n, dt_s = len(frames), 0.25
+    c, tau = 0.8, 2.0
+    phi = np.exp(-dt_s / tau)
+    sig = np.array([0.05, 0.05, 0.05, np.radians(0.3), np.radians(0.3), np.radians(0.3)])
+    rng = np.random.default_rng(3)
+    gm = np.zeros((n, 6))
+    gm[0] = rng.normal(0, 1, 6)
+    for k in range(1, n):
+        gm[k] = phi * gm[k - 1] + np.sqrt(1 - phi**2) * rng.normal(0, 1, 6)
+    u = np.sqrt(c) * gm + np.sqrt(1 - c) * rng.normal(0, 1, (n, 6))
+    target = np.stack([f.target for f in frames])
+    cov = np.broadcast_to(np.diag(sig**2), (n, 6, 6)).copy()
+    rel = RelativePoses(frames=frames, pose=target + u * sig, cov=cov, masks={})
+    acf = frame_error_autocorrelation(rel, GraphConfig())
+    np.testing.assert_allclose(acf[[0, 3, 15]], c * phi ** np.array([1, 4, 16]), atol=0.08)
+    c_fit, tau_fit = fit_correlated_errors(acf, dt_s)
+    assert abs(c_fit - c) < 0.1 and abs(tau_fit - tau) < 0.6, (c_fit, tau_fit)
+    white = RelativePoses(frames=frames, pose=target + rng.normal(0, 1, (n, 6)) * sig, cov=cov, masks={})
+    assert np.max(np.abs(frame_error_autocorrelation(white, GraphConfig())[:10])) < 0.05
+    assert fit_correlated_errors(-np.ones(5), dt_s) == (0.0, pytest.approx(np.nan, nan_ok=True))
+
+
+def test_frame_error_autocorrelation_stops_at_gaps(long_tiny_sequence):
+    """Pairs are taken within runs of consecutive frames only: runs of two frames with
+    alternating error signs are fully correlated inside a run and anti-correlated across."""
+    import dataclasses
+
+    from hybrid.pipeline.smoothing import frame_error_autocorrelation
+    from hybrid.pipeline.sources import RelativePoses
+
+    cfg = tiny_config()
+    base = build_frames(BoreasSequence(long_tiny_sequence, cfg.data), cfg.data)
+    frames = [dataclasses.replace(base[k % len(base)], follows_gap=(k % 2 == 0)) for k in range(40)]
+    sign = np.where((np.arange(40) // 2) % 2 == 0, 1.0, -1.0)
+    target = np.stack([f.target for f in frames])
+    cov = np.broadcast_to(np.eye(6) * 0.01, (40, 6, 6)).copy()
+    rel = RelativePoses(frames=frames, pose=target + 0.1 * sign[:, None], cov=cov, masks={})
+    acf = frame_error_autocorrelation(rel, GraphConfig(), max_lag=3)
+    assert acf[0] == pytest.approx(0.5)  # 20 in-run pairs of +1 over 40 frames of energy 1
+    assert np.isnan(acf[1]) and np.isnan(acf[2])  # no run is longer than two frames
+    joined = RelativePoses(frames=[dataclasses.replace(f, follows_gap=False) for f in frames],
+                           pose=rel.pose, cov=cov, masks={})
+    assert abs(frame_error_autocorrelation(joined, GraphConfig(), max_lag=1)[0]) < 0.05
+
+
 def test_gnss_pulls_trajectory_within_noise(long_tiny_sequence):
     cfg = tiny_config()
     seq = BoreasSequence(long_tiny_sequence, cfg.data)
@@ -173,6 +229,11 @@ def test_evaluate_tables(tiny_dataset, tiny_checkpoint, tmp_path):
     # per-frame NEES of the ICP's fixed covariances (0.3 m, 0.5 deg: loose for clear weather)
     icp_frames = res["radar-icp"]["aggregate"]["open_loop"]
     assert 0 < icp_frames["nees"] < 6 and icp_frames["cov_2sigma"] > 0.9
+    # and how correlated its frame errors are, with the Gauss-Markov fit, in JSON and Markdown
+    corr = icp_frames["error_correlation"]
+    assert len(corr["acf"]) == 40 and corr["frame_dt_s"] == pytest.approx(0.25, abs=0.01)
+    assert 0.0 <= corr["fit_correlation"] < 1.0
+    assert "## Frame-error correlation (open loop)" in md and "fit tau [s]" in md
     # IMU dead reckoning from the true initial state: open loop only, small drift over 40 m
     imu = res["imu"]["aggregate"]
     assert set(imu) == {"open_loop"} and imu["open_loop"]["ate_m"] < 2.0
