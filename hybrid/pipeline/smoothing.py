@@ -179,6 +179,20 @@ def pose_nees(result: SmootherResult, gt_body: np.ndarray, skip_first: int = 1) 
     return float(np.mean(vals)) if vals else float("nan")
 
 
+def _frame_errors(rel: RelativePoses, graph_cfg: GraphConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame ``e = pose - target`` (N, 6) in the network's ``[x, y, z, roll, pitch, yaw]``
+    (angles wrapped to (-π, π]) and the covariance (N, 6, 6) the factor graph uses for it
+    (``graph.learned_cov_scale`` and the sigma floors applied), in the same order."""
+    target = np.stack([f.target for f in rel.frames])
+    err = np.asarray(rel.pose, dtype=float) - target
+    err[:, 3:] = (err[:, 3:] + np.pi) % (2 * np.pi) - np.pi
+    order = np.r_[3, 4, 5, 0, 1, 2]  # network [t, r] <-> graph [rot, trans]
+    back = np.argsort(order)
+    covs = np.array([learned_covariance(cov[np.ix_(order, order)], graph_cfg)[np.ix_(back, back)]
+                     for cov in np.asarray(rel.cov, dtype=float)])
+    return err, covs
+
+
 def relative_pose_consistency(rel: RelativePoses, graph_cfg: GraphConfig) -> dict[str, float]:
     """Calibration of the per-frame relative-pose covariances themselves (the network's covariance
     head, or a baseline's fixed covariance), before any smoothing.
@@ -195,14 +209,9 @@ def relative_pose_consistency(rel: RelativePoses, graph_cfg: GraphConfig) -> dic
     undefined = {"nees": float("nan"), "cov_1sigma": float("nan"), "cov_2sigma": float("nan")}
     if not rel.frames:
         return undefined
-    target = np.stack([f.target for f in rel.frames])
-    err = np.asarray(rel.pose, dtype=float) - target
-    err[:, 3:] = (err[:, 3:] + np.pi) % (2 * np.pi) - np.pi
-    order = np.r_[3, 4, 5, 0, 1, 2]  # network [t, r] <-> graph [rot, trans]
-    back = np.argsort(order)
+    err, covs = _frame_errors(rel, graph_cfg)
     nees_vals, z = [], []
-    for e, cov in zip(err, np.asarray(rel.cov, dtype=float)):
-        used = learned_covariance(cov[np.ix_(order, order)], graph_cfg)[np.ix_(back, back)]
+    for e, used in zip(err, covs):
         if not np.all(np.isfinite(used)):
             continue
         try:
@@ -233,18 +242,10 @@ def frame_error_autocorrelation(rel: RelativePoses, graph_cfg: GraphConfig,
     out = np.full(max_lag, np.nan)
     if not rel.frames:
         return out
-    target = np.stack([f.target for f in rel.frames])
-    err = np.asarray(rel.pose, dtype=float) - target
-    err[:, 3:] = (err[:, 3:] + np.pi) % (2 * np.pi) - np.pi
-    order = np.r_[3, 4, 5, 0, 1, 2]
-    back = np.argsort(order)
-    sig = np.full_like(err, np.nan)
-    for k, cov in enumerate(np.asarray(rel.cov, dtype=float)):
-        used = learned_covariance(cov[np.ix_(order, order)], graph_cfg)[np.ix_(back, back)]
-        d = np.diag(used)
-        if np.all(np.isfinite(d)) and np.all(d > 0):
-            sig[k] = np.sqrt(d)
-    u = err / sig
+    err, covs = _frame_errors(rel, graph_cfg)
+    var = np.diagonal(covs, axis1=1, axis2=2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = np.where(var > 0, err / np.sqrt(np.where(var > 0, var, 1.0)), np.nan)
     # run id per frame: a new run after a gap in the chain or at an unusable frame
     breaks = np.array([f.follows_gap for f in rel.frames])
     bad = ~np.all(np.isfinite(u), axis=1)
