@@ -9,15 +9,15 @@ MODEL_MODULES = ("radar_encoder", "camera_encoder", "imu_encoder", "fusion", "te
                  "covariance_head")
 
 
-def split_init_entry(entry: str, default_modules: tuple[str, ...]) -> tuple[str, tuple[str, ...]]:
-    """``"PATH"`` -> ``(PATH, default_modules)``; ``"PATH:mod+mod"`` -> ``(PATH, (mod, mod))``.
+def split_init_entry(entry: str) -> tuple[str, tuple[str, ...] | None]:
+    """``"PATH"`` -> ``(PATH, None)``; ``"PATH:mod+mod"`` -> ``(PATH, (mod, mod))``.
 
     The text after the last ``:`` is a module list only when it looks like one (no path
     separator), so a path that itself holds a ``:`` still works without a list.
     """
     path, sep, tail = entry.rpartition(":")
     if not sep or not path or "/" in tail or "\\" in tail or tail.endswith((".pt", ".pth")):
-        return entry, default_modules
+        return entry, None
     modules = tuple(m.strip() for m in tail.split("+") if m.strip())
     unknown = [m for m in modules if m not in MODEL_MODULES]
     if unknown or not modules:
@@ -94,7 +94,7 @@ class TrainConfig:
             raise ValueError(f"train.init_modules: unknown module(s) {unknown}; "
                              f"expected some of {list(MODEL_MODULES)}")
         for entry in self.init_from:
-            split_init_entry(entry, self.init_modules)  # raises on an unknown module
+            split_init_entry(entry)  # raises on an unknown module
         for name in ("aux_radar_weight", "aux_radar_match_weight", "aux_camera_photometric_weight"):
             if getattr(self, name) < 0:
                 raise ValueError(f"train.{name} must be >= 0, got {getattr(self, name)}")

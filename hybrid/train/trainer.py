@@ -210,9 +210,10 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
     if tc.init_from and not resume:
         source: dict[str, str] = {}
         for entry in tc.init_from:
-            init_path, modules = split_init_entry(entry, tc.init_modules)
+            init_path, listed = split_init_entry(entry)
+            modules = tc.init_modules if listed is None else listed
             copied = init_modules_from(model, Path(init_path), modules)
-            if modules != tc.init_modules and len(copied) < len(modules):
+            if listed is not None and len(copied) < len(listed):
                 # an explicit PATH:module list is a promise, not a filter
                 missing = [m for m in modules if m not in copied]
                 raise CheckpointError(f"train.init_from {init_path}: {missing} not in both the checkpoint "

@@ -212,11 +212,11 @@ def test_init_from_entry_with_a_module_list(tmp_path, tiny_dataset):
     from hybrid.errors import ConfigError
     from hybrid.train.config import split_init_entry
 
-    assert split_init_entry("runs/a/best.pt", ("imu_encoder",)) == ("runs/a/best.pt", ("imu_encoder",))
-    assert split_init_entry("runs/a/best.pt:fusion+pose_head", ()) == ("runs/a/best.pt", ("fusion", "pose_head"))
-    assert split_init_entry("C:/runs/best.pt", ()) == ("C:/runs/best.pt", ())  # a drive, not a list
+    assert split_init_entry("runs/a/best.pt") == ("runs/a/best.pt", None)  # train.init_modules apply
+    assert split_init_entry("runs/a/best.pt:fusion+pose_head") == ("runs/a/best.pt", ("fusion", "pose_head"))
+    assert split_init_entry("C:/runs/best.pt") == ("C:/runs/best.pt", None)  # a drive, not a list
     with pytest.raises(ValueError, match=r"'a.pt:lstm': unknown module\(s\) \['lstm'\]"):
-        split_init_entry("a.pt:lstm", ())
+        split_init_entry("a.pt:lstm")
     with pytest.raises(ConfigError, match=r"unknown module\(s\) \['fusoin'\]"):
         tiny_config(train={"init_from": ["a.pt:fusoin"]})
 
