@@ -36,16 +36,21 @@ STAMP_TOL_US = 1000  # a relative pose's stamps must match its states' stamps th
 
 @dataclass(frozen=True)
 class InitialState:
-    """The first state: ``T_w_b`` (4, 4), ``vel_w`` (3,) [m/s], ``bias`` (6,) ``[acc, gyro]``."""
+    """The first state: ``T_w_b`` (4, 4), ``vel_w`` (3,) [m/s], ``bias`` (6,) ``[acc, gyro]``.
+
+    ``vel_sigma_mps``: the sigma of the velocity prior when the caller knows how good ``vel_w``
+    is (e.g. derived from a relative pose); None: ``graph.prior_vel_sigma_mps``.
+    """
 
     t_us: int
     T_w_b: np.ndarray
     vel_w: np.ndarray
     bias: np.ndarray
+    vel_sigma_mps: Optional[float] = None
 
     @staticmethod
     def make(t_us: int, T_w_b: np.ndarray, vel_w: Optional[np.ndarray] = None,
-             bias: Optional[np.ndarray] = None) -> "InitialState":
+             bias: Optional[np.ndarray] = None, vel_sigma_mps: Optional[float] = None) -> "InitialState":
         T = check_pose("initial pose T_w_b", T_w_b)
         v = np.zeros(3) if vel_w is None else np.asarray(vel_w, dtype=float)
         b = np.zeros(6) if bias is None else np.asarray(bias, dtype=float)
@@ -53,7 +58,9 @@ class InitialState:
         check_shape("initial bias [acc m/s^2, gyro rad/s]", b, (6,))
         check_finite("initial vel_w [m/s]", v)
         check_finite("initial bias", b)
-        return InitialState(int(t_us), T, v, b)
+        if vel_sigma_mps is not None and not (np.isfinite(vel_sigma_mps) and vel_sigma_mps > 0):
+            raise ValueError(f"initial velocity sigma: expected a finite number > 0 m/s, got {vel_sigma_mps}")
+        return InitialState(int(t_us), T, v, b, None if vel_sigma_mps is None else float(vel_sigma_mps))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -91,7 +98,8 @@ def _add_first_state(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, in
     factors.add_pose_prior(graph, 0, init.T_w_b, factors.pose_prior_sigmas(cfg))
     values.insert(X(0), gtsam.Pose3(init.T_w_b))
     if use_imu:
-        factors.add_velocity_prior(graph, 0, init.vel_w, cfg.prior_vel_sigma_mps)
+        vel_sigma = cfg.prior_vel_sigma_mps if init.vel_sigma_mps is None else init.vel_sigma_mps
+        factors.add_velocity_prior(graph, 0, init.vel_w, vel_sigma)
         factors.add_bias_prior(graph, 0, init.bias, factors.bias_prior_sigmas(cfg))
         values.insert(V(0), init.vel_w)
         values.insert(B(0), make_bias(init.bias))

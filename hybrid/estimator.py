@@ -641,7 +641,7 @@ class Estimator:
         if self.options.initial_vel_w is not None:
             init = InitialState.make(t_us, self.T_w_b0, np.asarray(self.options.initial_vel_w, float))
         else:
-            init = initial_state(t_us, self.T_w_b0, first)
+            init = initial_state(t_us, self.T_w_b0, first, self.graph_cfg)
         try:
             self._smoother = IncrementalSmoother(self.graph_cfg, self.gravity_mps2, init, use_imu=True)
         except ValueError as err:

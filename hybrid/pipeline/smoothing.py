@@ -61,12 +61,33 @@ def pose_frame_extrinsic(calib: Calibration, data_cfg: DataConfig) -> np.ndarray
     return calib.T_applanix_radar if data_cfg.pose_frame is PoseFrame.RADAR else np.eye(4)
 
 
-def initial_state(t_us: int, T_w_b0: np.ndarray, first: RelativePoseMeasurement) -> InitialState:
+# Cap of that sigma: about one well-calibrated network frame's speed uncertainty (0.25 m per
+# 0.25 s). Wider priors (an untrained network's, or covariances inflated by
+# graph.learned_cov_scale) leave the first velocity and accelerometer bias so weakly tied that
+# QR elimination calls them indeterminate (the tiny test drives with covariances x100 already
+# at 2 m/s). Embedded default drive, smoothed t_err: 3.2 % with this cap, 5.0 % uncapped, 23.0 %
+# with the old fixed 0.1 m/s prior.
+MAX_INITIAL_VEL_SIGMA_MPS = 1.0
+
+
+def initial_state(t_us: int, T_w_b0: np.ndarray, first: RelativePoseMeasurement,
+                  graph_cfg: GraphConfig) -> InitialState:
     """The smoother's first state: ``T_w_b0`` with the velocity of the first relative pose
     (``R_w_b0 t_01 / dt``; no ground-truth velocity is used). Shared by :func:`smooth` and the
-    streaming :class:`hybrid.estimator.Estimator`."""
-    vel0 = T_w_b0[:3, :3] @ first.T_i_j[:3, 3] / ((first.t1_us - first.t0_us) * 1e-6)
-    return InitialState.make(int(t_us), T_w_b0, vel0)
+    streaming :class:`hybrid.estimator.Estimator`.
+
+    The velocity prior is as uncertain as that relative pose: its translation sigma (largest
+    axis, as the graph uses the covariance) over ``dt``, with ``graph.prior_vel_sigma_mps``
+    added in quadrature for the mean-vs-instant difference, at most
+    ``MAX_INITIAL_VEL_SIGMA_MPS``. A network's first frame can be
+    metres off (it has no history yet); a fixed 0.1 m/s prior on it forced the graph to explain
+    the error with an accelerometer bias and drifted the speed of a whole drive.
+    """
+    dt_s = (first.t1_us - first.t0_us) * 1e-6
+    vel0 = T_w_b0[:3, :3] @ first.T_i_j[:3, 3] / dt_s
+    cov_trans = learned_covariance(first.cov_rot_trans, graph_cfg)[3:, 3:]
+    sigma = float(np.sqrt(np.max(np.linalg.eigvalsh(cov_trans)) / dt_s**2 + graph_cfg.prior_vel_sigma_mps**2))
+    return InitialState.make(int(t_us), T_w_b0, vel0, vel_sigma_mps=min(sigma, MAX_INITIAL_VEL_SIGMA_MPS))
 
 
 def body_measurements(rel: RelativePoses, sequence: BoreasSequence, data_cfg: DataConfig
@@ -138,7 +159,7 @@ def smooth(sequence: BoreasSequence, rel: RelativePoses, data_cfg: DataConfig,
     T_b_r = sequence.calib.T_applanix_radar
     T_w_b0 = gt.T_world_sensor[0] @ inverse(T_b_r)
     meas = body_measurements(rel, sequence, data_cfg)
-    init = initial_state(int(stamps[0]), T_w_b0, meas[0])
+    init = initial_state(int(stamps[0]), T_w_b0, meas[0], graph_cfg)
     imu, gravity = imu_samples(sequence) if use_imu else (None, GRAVITY_MPS2)
     fixes = gnss_fixes(sequence, gnss) if gnss is not None else []
     # Fixes before the first / after the last radar state have no state interval to attach to.

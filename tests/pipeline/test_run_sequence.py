@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from graphs.config import GraphConfig
+from graphs.types import RelativePoseMeasurement
 from hybrid.cli import main
 from hybrid.data.frames import build_frames
 from hybrid.data.sequence import BoreasSequence
@@ -16,7 +17,7 @@ from hybrid.pipeline.evaluate import evaluate
 from hybrid.pipeline.smoothing import (GnssOptions, pose_nees, relative_pose_consistency, smooth,
                                        trajectory_metrics)
 from hybrid.pipeline.sources import perturbed_ground_truth
-from hybrid.geometry import inverse
+from hybrid.geometry import inverse, make_pose
 from hybrid.trajectory import read_boreas_odometry, read_tum
 from tiny import tiny_config
 
@@ -171,6 +172,41 @@ def test_frame_error_autocorrelation_stops_at_gaps(long_tiny_sequence):
     joined = RelativePoses(frames=[dataclasses.replace(f, follows_gap=False) for f in frames],
                            pose=rel.pose, cov=cov, masks={})
     assert abs(frame_error_autocorrelation(joined, GraphConfig(), max_lag=1)[0]) < 0.05
+
+
+def test_initial_velocity_prior_is_as_uncertain_as_the_first_relative_pose():
+    """sigma_v = sqrt(sigma_t,max^2 / dt^2 + prior_vel_sigma^2) from the covariance the graph
+    uses for the first frame, capped at MAX_INITIAL_VEL_SIGMA_MPS."""
+    from hybrid.pipeline.smoothing import MAX_INITIAL_VEL_SIGMA_MPS, initial_state
+
+    def first(sigma_t):
+        cov = np.diag(np.r_[np.full(3, 1e-4), np.array([0.05, sigma_t, 0.05]) ** 2])
+        return RelativePoseMeasurement(0, 250_000, make_pose(np.eye(3), [0.0, 2.0, 0.0]), cov)
+
+    init = initial_state(0, np.eye(4), first(0.1), GraphConfig())
+    np.testing.assert_allclose(init.vel_w, [0.0, 8.0, 0.0])
+    assert init.vel_sigma_mps == pytest.approx(np.hypot(0.1 / 0.25, 0.1))
+    scaled = initial_state(0, np.eye(4), first(0.1), GraphConfig(learned_cov_scale=4.0))
+    assert scaled.vel_sigma_mps == pytest.approx(np.hypot(0.2 / 0.25, 0.1))
+    assert initial_state(0, np.eye(4), first(1.0), GraphConfig()).vel_sigma_mps == MAX_INITIAL_VEL_SIGMA_MPS
+
+
+def test_a_wrong_first_frame_does_not_set_the_speed_of_the_drive(long_tiny_sequence):
+    """The first relative pose 1 m (4 m/s) too long, with a covariance that says so: the
+    smoothed first velocity stays within 1 m/s of the truth (the old fixed 0.1 m/s prior on
+    the first frame's velocity kept it 1.4 m/s off here, and 5 m/s off on the embedded default
+    drive, whose speed it bent for the whole drive)."""
+    cfg = tiny_config()
+    seq = BoreasSequence(long_tiny_sequence, cfg.data)
+    frames = build_frames(seq, cfg.data)
+    sig = np.array([0.05, 0.05, 0.05, np.radians(0.3), np.radians(0.3), np.radians(0.3)])
+    rel = perturbed_ground_truth(frames, sig, seed=5)
+    rel.pose[0, 0] += 1.0  # network x = radar forward
+    rel.cov[0, 0, 0] = 1.0
+    out = smooth(seq, rel, cfg.data, GraphConfig(), "batch")
+    v_true = seq.poses("applanix").vel_enu[np.searchsorted(seq.poses("applanix").t_us, out.smoothed_result.t_us[0])]
+    v0 = out.smoothed_result.vel_w[0]
+    assert np.linalg.norm(v0 - v_true) < 1.0, (v0, v_true)
 
 
 def test_gnss_pulls_trajectory_within_noise(long_tiny_sequence):
