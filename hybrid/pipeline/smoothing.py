@@ -61,8 +61,8 @@ def pose_frame_extrinsic(calib: Calibration, data_cfg: DataConfig) -> np.ndarray
     return calib.T_applanix_radar if data_cfg.pose_frame is PoseFrame.RADAR else np.eye(4)
 
 
-# Cap of that sigma: about one well-calibrated network frame's speed uncertainty (0.25 m per
-# 0.25 s). Wider priors (an untrained network's, or covariances inflated by
+# Cap of initial_state's first-velocity prior sigma: about one well-calibrated network frame's
+# speed uncertainty (0.25 m per 0.25 s). Wider priors (an untrained network's, or covariances inflated by
 # graph.learned_cov_scale) leave the first velocity and accelerometer bias so weakly tied that
 # QR elimination calls them indeterminate (the tiny test drives with covariances x100 already
 # at 2 m/s). Embedded default drive, smoothed t_err: 3.2 % with this cap, 5.0 % uncapped, 23.0 %
