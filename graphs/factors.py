@@ -111,11 +111,12 @@ def add_between_correlated(graph: gtsam.NonlinearFactorGraph, i: int, j: int, T_
     key_e = E(j)
 
     def error(this: gtsam.CustomFactor, values: gtsam.Values, H: Optional[list]) -> np.ndarray:
+        if H is None:  # error only (LM's trial steps): no Jacobians to build
+            return plain.unwhitenedError(values) - values.atVector(key_e)
         A, b = plain.linearize(values).jacobian()  # unit noise: A = [dX(i) | dX(j)], b = -error
-        if H is not None:
-            H[0] = A[:, :6]
-            H[1] = A[:, 6:]
-            H[2] = -np.eye(6)
+        H[0] = A[:, :6]
+        H[1] = A[:, 6:]
+        H[2] = -np.eye(6)
         return -b - values.atVector(key_e)
 
     noise = robust(gtsam.noiseModel.Gaussian.Covariance(cov), kernel, k)
