@@ -49,13 +49,14 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 def cmd_metrics(args: argparse.Namespace) -> int:
     from hybrid.metrics import evaluate_prediction_file
-    from hybrid.report import format_kitti_table
+    from hybrid.report import format_protocol_result
 
-    result = evaluate_prediction_file(args.prediction, args.sequence_dir, dim=args.dim)
+    protocol = args.protocol or (f"{args.dim}d" if args.dim else None)
+    result = evaluate_prediction_file(args.prediction, args.sequence_dir, protocol, args.frame)
     if args.json:
         _print_json(result.to_dict())
     else:
-        print(format_kitti_table(result))
+        print(format_protocol_result(result, args.prediction))
     return 0
 
 
@@ -146,14 +147,22 @@ def build_parser() -> argparse.ArgumentParser:
     _add_config_args(p)
     p.set_defaults(func=cmd_inspect)
 
-    p = sub.add_parser("metrics", help="KITTI odometry metric of a Boreas-format prediction",
-                       description="KITTI odometry metric (pyboreas-compatible) of a prediction "
-                                   "file (µs stamp + 12 pose entries per line) against a "
-                                   "sequence's ground truth.")
-    p.add_argument("prediction", type=Path, help="prediction file <sequence>.txt")
+    p = sub.add_parser("metrics", help="KITTI drift of a trajectory file on a Boreas protocol",
+                       description="KITTI drift (as pyboreas computes it) of a trajectory file "
+                                   "(Boreas odometry: µs stamp + 12 pose entries per line; or "
+                                   ".tum) against a sequence's ground truth, under the devkit's "
+                                   "2d (radar frame, radar stamps) or 3d (Applanix frame, lidar "
+                                   "stamps) protocol. The file's frame comes from its '# frame:' "
+                                   "header or its _<frame>.txt name, or --frame.")
+    p.add_argument("prediction", type=Path, help="trajectory file (.txt Boreas odometry or .tum)")
     p.add_argument("sequence_dir", type=Path, help="sequence folder with applanix/ and calib/")
-    p.add_argument("--dim", type=int, choices=(2, 3), default=3,
-                   help="3: full 3-D metric (every 10 frames); 2: planar variant (every 4)")
+    p.add_argument("--protocol", choices=("2d", "3d"), default=None,
+                   help="2d: radar frame (flattened), segments every 4 frames; 3d: Applanix "
+                        "frame, every 10 (default: the protocol of the file's frame)")
+    p.add_argument("--frame", choices=("radar", "applanix", "lidar", "camera"), default=None,
+                   help="frame of a file that does not declare one")
+    p.add_argument("--dim", type=int, choices=(2, 3), default=None,
+                   help="the devkit's name for --protocol: 2 = 2d, 3 = 3d")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_metrics)
 

@@ -1,32 +1,38 @@
-"""Odometry metrics: the KITTI metric as pyboreas computes it (3D and 2D), ATE, RPE and NEES.
+"""Odometry metrics, one definition each: the Boreas devkit's two KITTI protocols, ATE, RPE, NEES.
 
-KITTI odometry metric (pyboreas ``eval/odometry.py``, DESIGN §4)
------------------------------------------------------------------
-For ground-truth poses ``G_k`` and predicted poses ``P_k`` (both ``T_world_sensor``, matched by
-stamp), path distance ``d_k`` along the ground truth, every ``step``-th frame ``f`` (10 in 3D, 4
-in 2D) and every length ``L`` in 100, 200, ..., 800 m: the last frame ``l`` is the first with
-``d_l > d_f + L`` (segments running past the end are skipped), and::
+The two odometry protocols of the Boreas devkit (pyboreas ``eval/odometry.py``), by name
+----------------------------------------------------------------------------------------
+* ``"2d"`` (:attr:`Protocol.RADAR_2D`, the radar leaderboard's): radar frame at the stamps of
+  ``applanix/radar_poses.csv``, segments every 4 frames (4 Hz: 1 s). The ground truth is
+  flattened as pyboreas loads it (z = 0; Boreas roll and pitch rounded to the nearest multiple
+  of pi). pyboreas leaves the prediction as it is: a planar radar method's output is planar
+  already, but a trajectory with true roll and pitch then scores 0.65-1.5 % against itself. The
+  project's 2D prediction is therefore flattened the same way (as radar leaderboard entries are),
+  here and in the files written for the protocol; flattening is idempotent.
+* ``"3d"`` (:attr:`Protocol.APPLANIX_3D`): Applanix frame at the stamps of
+  ``applanix/lidar_poses.csv``, ``T_enu_applanix = T_enu_lidar @ inv(T_applanix_lidar)``,
+  cropped as pyboreas does to the camera span (first lidar stamp >= the first camera stamp, up
+  to, excluding, the first lidar stamp >= the last camera stamp), segments every 10 frames.
 
-    delta_gt   = inv(G_f) @ G_l          delta_pred = inv(P_f) @ P_l
-    E          = inv(delta_pred) @ delta_gt
-    t_err      = |trans(E)| / L          r_err = acos(clip((trace(R_E) - 1) / 2)) / L
+KITTI drift (the one definition; pyboreas ``utils/odometry.py``)
+-------------------------------------------------------------------
+For ground-truth poses ``G_k`` and predicted poses ``P_k`` (``T_world_sensor``, matched by
+stamp) and the path distance ``d_k`` along the ground truth: for every ``step``-th first frame
+``f`` and every length ``L`` in 100, 200, ..., 800 m, the last frame ``l`` is the first with
+``d_l > d_f + L`` (strictly; segments running past the end are skipped), and::
 
-averaged over all segments of the sequence (``t`` in %, ``r`` in deg/m; x100 for deg/100 m).
-A per-length table averages the segments of each length.
+    E      = inv(inv(P_f) @ P_l) @ (inv(G_f) @ G_l)
+    t_err  = |trans(E)| / L          r_err = acos(clip((trace(R_E) - 1) / 2, -1, 1)) / L
 
-Verified on the real pyboreas fixture (``tests/test_metrics.py``):
-``shared/boreas-demo/pred/3d/boreas-2021-08-05-13-34.txt`` gives 1.10937 % and 0.0044210 deg/m
-against the reference 1.1094 % / 0.00442 deg/m. The variant that matches is the one above with
-``G = T_enu_lidar @ inv(T_applanix_lidar)`` (Applanix frame in ENU, i.e. pyboreas'
-``T_applanix_lidar @ inv(T_enu_lidar)`` inverted). Alternatives give: ``delta = inv(G_l) @ G_f``
-or ``E = delta_gt @ inv(delta_pred)`` 1.0945 %; ``T_applanix_lidar`` instead of its inverse
-119.8 %; left instead of right multiplication 64.3 %. The camera-span crop does not change this
-sequence (the lidar span lies inside the camera span).
+(pyboreas composes ``inv(E)``: same angle, same translation norm). ``t_err`` [%] and ``r_err``
+[deg/m] average all segments of a sequence; several sequences average their sequence means.
+The drift is defined when at least one segment exists, i.e. when the ground-truth path is
+longer than 100 m (strictly). The rotation angle needs no wrapping: ``acos`` is in [0, pi].
 
-2D (``dim=2``): as pyboreas does for radar odometry, each ground-truth pose is flattened before
-the metric: Boreas ``roll, pitch, heading`` are extracted, roll and pitch rounded to the nearest
-multiple of pi, the rotation rebuilt, and z set to 0. pyboreas does *not* flatten the prediction
-(a 2D method's output is planar already); ``flatten_pred=True`` flattens it too.
+Real pyboreas fixture (``tests/test_metrics.py``): ``shared/boreas-demo/pred/3d/
+boreas-2021-08-05-13-34.txt`` under ``"3d"`` gives 1.10937 % and 0.0044210 deg/m (reference
+1.1094 % / 0.00442 deg/m); ``tests/fixtures/pyboreas_values.json`` holds the values pyboreas
+itself computes on this fixture and on a simulated run (``benchmarks/pyboreas_fixture.py``).
 
 Association of prediction and ground truth
 ------------------------------------------
@@ -35,20 +41,22 @@ that prediction pose exactly; otherwise the prediction is interpolated there (li
 geodesic rotation). Ground-truth stamps outside the prediction's time span are dropped (no
 extrapolation); fewer than 2 matched poses is a :class:`~hybrid.errors.SyncError`.
 
-ATE and RPE
------------
+ATE, RPE and consistency
+------------------------
 ATE: RMSE of position errors after aligning the prediction to the ground truth with the SE(3)
-(rotation + translation, *no scale*) Umeyama/Kabsch least-squares fit over all matched positions;
-also reported without optimisation, anchored so that the first predicted pose equals the first
-ground-truth pose. RPE at frame delta ``D``: for all ``k``,
+(rotation + translation, *no scale*) Umeyama/Kabsch least-squares fit over all matched positions
+(``evo_ape tum gt.tum pred.tum -a``); also reported without optimisation, anchored so that the
+first predicted pose equals the first ground-truth pose. RPE at frame delta ``D``: for all ``k``,
 ``E_k = inv(inv(G_k) G_{k+D}) @ (inv(P_k) P_{k+D})``; RMSE of ``|trans(E_k)|`` [m] and of its
-rotation angle [deg].
+rotation angle [deg]. NEES ``e^T C^-1 e`` (its mean is the dimension for right covariances) and
+coverage, the fraction of error components inside 1 sigma / 2 sigma (0.683 / 0.954).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import Enum
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -58,10 +66,44 @@ from hybrid.data.poses import read_pose_csv
 from hybrid.errors import DataError, SyncError
 from hybrid.geometry import (boreas_angles, boreas_rotation, interpolate_poses, inverse, make_pose,
                              rotation_angle)
-from hybrid.trajectory import Trajectory, read_boreas_odometry
+from hybrid.trajectory import Trajectory, read_frame, read_trajectory, write_trajectory_files
 
-KITTI_STEP_3D = 10  # first frame every 10 frames (10 Hz lidar/camera: 1 s)
+
+class Protocol(str, Enum):
+    """The Boreas devkit's odometry protocols (module docstring)."""
+
+    RADAR_2D = "2d"
+    APPLANIX_3D = "3d"
+
+    @property
+    def frame(self) -> str:
+        """The sensor frame the protocol evaluates (a :data:`hybrid.trajectory.FRAMES` name)."""
+        return "radar" if self is Protocol.RADAR_2D else "applanix"
+
+    @property
+    def step(self) -> int:
+        """Frames between segment starts: 1 s at the protocol's stamp rate."""
+        return KITTI_STEP_2D if self is Protocol.RADAR_2D else KITTI_STEP_3D
+
+    @property
+    def key(self) -> str:
+        """The protocol's key in metrics.json: ``kitti_2d`` / ``kitti_3d``."""
+        return f"kitti_{self.value}"
+
+
+KITTI_STEP_3D = 10  # first frame every 10 frames (10 Hz lidar: 1 s)
 KITTI_STEP_2D = 4  # first frame every 4 frames (4 Hz radar: 1 s)
+
+
+def as_protocol(value: Protocol | str | int) -> Protocol:
+    """``"2d"``/``"3d"`` (or the devkit's ``dim`` 2/3) -> :class:`Protocol`."""
+    if isinstance(value, Protocol):
+        return value
+    text = f"{value}d" if isinstance(value, int) else str(value).lower()
+    try:
+        return Protocol(text)
+    except ValueError as err:
+        raise ValueError(f"unknown odometry protocol {value!r}; expected '2d' or '3d'") from err
 
 
 # --------------------------------------------------------------------------------------------
@@ -215,35 +257,31 @@ def segment_errors(G: np.ndarray, P: np.ndarray, step: int) -> tuple[np.ndarray,
     return length_m, t_err, r_err
 
 
-def kitti_metrics(traj_gt: Trajectory, traj_pred: Trajectory, dim: int = 3,
-                  flatten_pred: bool = False) -> KittiResult:
-    """KITTI odometry metric of ``traj_pred`` against ``traj_gt`` (pyboreas-compatible).
+def kitti_metrics(traj_gt: Trajectory, traj_pred: Trajectory,
+                  protocol: Protocol | str | int = Protocol.APPLANIX_3D) -> KittiResult:
+    """KITTI drift of ``traj_pred`` against ``traj_gt`` under ``protocol`` (module docstring).
 
     Args:
-        traj_gt: ground truth ``T_world_sensor``.
+        traj_gt: ground truth ``T_world_sensor`` in the protocol's frame at its stamps.
         traj_pred: prediction ``T_world_sensor`` of the same sensor frame; its world frame may
             differ from the ground truth's (the metric only uses relative poses).
-        dim: 3 (segments every 10 frames) or 2 (every 4 frames; ground truth flattened).
-        flatten_pred: in 2D, flatten the prediction too (pyboreas does not).
+        protocol: ``"2d"`` (both flattened; segments every 4 frames) or ``"3d"`` (every 10).
 
     Raises:
-        ValueError: ``dim`` not 2 or 3.
+        ValueError: unknown protocol.
         SyncError: prediction and ground truth do not overlap.
-        DataError: the ground truth is shorter than the shortest segment (100 m).
+        DataError: the ground truth is not longer than the shortest segment (100 m).
     """
-    if dim not in (2, 3):
-        raise ValueError(f"kitti_metrics: dim must be 2 or 3, got {dim}")
+    protocol = as_protocol(protocol)
     gt, pred = associate(traj_gt, traj_pred)
     G, P = gt.T_world_sensor, pred.T_world_sensor
-    if dim == 2:
-        G = flatten_2d(G)
-        if flatten_pred:
-            P = flatten_2d(P)
-    length_m, t_err, r_err = segment_errors(G, P, KITTI_STEP_3D if dim == 3 else KITTI_STEP_2D)
+    if protocol is Protocol.RADAR_2D:
+        G, P = flatten_2d(G), flatten_2d(P)
+    length_m, t_err, r_err = segment_errors(G, P, protocol.step)
     if length_m.size == 0:
         raise DataError(
             f"kitti_metrics: ground-truth path of {gt.path_length_m():.1f} m over {len(gt)} matched "
-            f"poses is shorter than the shortest KITTI segment ({KITTI_LENGTHS_M[0]} m)"
+            f"poses is not longer than the shortest KITTI segment ({KITTI_LENGTHS_M[0]} m)"
         )
     per_length = []
     for length in KITTI_LENGTHS_M:
@@ -261,6 +299,11 @@ def kitti_metrics(traj_gt: Trajectory, traj_pred: Trajectory, dim: int = 3,
         per_length=per_length,
         n_segments=int(length_m.size),
     )
+
+
+def has_kitti_segments(traj_gt: Trajectory) -> bool:
+    """Whether the KITTI drift is defined: a segment of 100 m exists (path longer than 100 m)."""
+    return traj_gt.path_length_m() > float(KITTI_LENGTHS_M[0])
 
 
 # --------------------------------------------------------------------------------------------
@@ -345,31 +388,67 @@ def nees(errors: np.ndarray, covs: np.ndarray) -> np.ndarray:
 # Files
 # --------------------------------------------------------------------------------------------
 
-def load_ground_truth(sequence_dir: str | Path, dim: int = 3) -> Trajectory:
-    """Ground truth of a Boreas sequence folder, loaded the pyboreas way.
+def consistency(errors: np.ndarray, covs: np.ndarray) -> dict[str, float]:
+    """Mean NEES and 1 sigma / 2 sigma coverage of errors (N, d) against covariances (N, d, d).
 
-    * ``dim=3``: ``applanix/lidar_poses.csv`` mapped to the Applanix frame,
+    Returns:
+        ``{"nees", "cov_1sigma", "cov_2sigma"}``: the mean of :func:`nees` (``d`` when the
+        covariances are right) and the fractions of components with ``|e_i| <= 1 / 2 sigma_i``
+        (Gaussian: 0.683 / 0.954); NaN for no errors.
+    """
+    e = np.asarray(errors, dtype=np.float64)
+    if e.size == 0:
+        return {"nees": float("nan"), "cov_1sigma": float("nan"), "cov_2sigma": float("nan")}
+    C = np.asarray(covs, dtype=np.float64)
+    z = np.abs(e) / np.sqrt(np.diagonal(C, axis1=1, axis2=2))
+    return {"nees": float(np.mean(nees(e, C))), "cov_1sigma": float(np.mean(z <= 1.0)),
+            "cov_2sigma": float(np.mean(z <= 2.0))}
+
+
+# --------------------------------------------------------------------------------------------
+# Ground truth of the protocols, and a prediction in a protocol's frame
+# --------------------------------------------------------------------------------------------
+
+def ground_truth_files(sequence_dir: str | Path, protocol: Protocol | str | int) -> list[Path]:
+    """The pose files the protocol's ground truth is read from (some may be missing)."""
+    seq, protocol = Path(sequence_dir), as_protocol(protocol)
+    if protocol is Protocol.RADAR_2D:
+        return [seq / "applanix/radar_poses.csv"]
+    return [seq / "applanix/lidar_poses.csv", seq / "calib/T_applanix_lidar.txt",
+            seq / "applanix/camera_poses.csv"]
+
+
+def has_ground_truth(sequence_dir: str | Path, protocol: Protocol | str | int) -> bool:
+    """Whether the sequence folder holds the protocol's ground truth."""
+    if as_protocol(protocol) is Protocol.APPLANIX_3D:
+        seq = Path(sequence_dir)
+        return (seq / "applanix/lidar_poses.csv").is_file() or (seq / "applanix/radar_poses.csv").is_file()
+    return all(f.is_file() for f in ground_truth_files(sequence_dir, protocol))
+
+
+def load_ground_truth(sequence_dir: str | Path,
+                      protocol: Protocol | str | int = Protocol.APPLANIX_3D) -> Trajectory:
+    """Ground truth of a Boreas sequence folder under a protocol, loaded the pyboreas way.
+
+    * ``"3d"``: ``applanix/lidar_poses.csv`` in the Applanix frame,
       ``T_enu_applanix = T_enu_lidar @ inv(T_applanix_lidar)`` (``calib/T_applanix_lidar.txt``),
-      cropped to the camera time span (``applanix/camera_poses.csv`` first..last stamp,
-      inclusive; no crop if that file is absent). A folder without lidar poses but with radar
-      poses falls back to ``T_enu_radar @ inv(T_applanix_radar)`` (from
-      :func:`hybrid.data.calib.read_calibration`; same crop), e.g. for simulated sequences.
-    * ``dim=2``: ``applanix/radar_poses.csv`` as is (radar frame, identity calibration, no crop),
-      as pyboreas' radar-odometry evaluation does.
+      cropped to the camera span as pyboreas crops it: from the first lidar stamp >= the first
+      ``applanix/camera_poses.csv`` stamp up to, excluding, the first lidar stamp >= its last
+      (no crop without that file). A folder without lidar poses but with radar poses falls back
+      to ``T_enu_radar @ inv(T_applanix_radar)`` (same crop).
+    * ``"2d"``: ``applanix/radar_poses.csv`` flattened (:func:`flatten_2d`), radar frame, no crop.
 
     Raises:
         DataError: missing pose files (and the errors of the pose/calibration readers).
     """
-    seq = Path(sequence_dir)
+    seq, protocol = Path(sequence_dir), as_protocol(protocol)
     lidar_csv, radar_csv = seq / "applanix/lidar_poses.csv", seq / "applanix/radar_poses.csv"
     camera_csv = seq / "applanix/camera_poses.csv"
-    if dim == 2:
+    if protocol is Protocol.RADAR_2D:
         if not radar_csv.is_file():
-            raise DataError(f"{radar_csv}: radar poses needed for the 2D ground truth not found")
+            raise DataError(f"{radar_csv}: radar poses needed for the 2d ground truth not found")
         table = read_pose_csv(radar_csv)
-        return Trajectory(table.t_us, table.T_enu_sensor)
-    if dim != 3:
-        raise ValueError(f"load_ground_truth: dim must be 2 or 3, got {dim}")
+        return Trajectory(table.t_us, flatten_2d(table.T_enu_sensor))
     if lidar_csv.is_file():
         table = read_pose_csv(lidar_csv)
         calib_txt = seq / "calib/T_applanix_lidar.txt"
@@ -379,18 +458,224 @@ def load_ground_truth(sequence_dir: str | Path, dim: int = 3) -> Trajectory:
         T_applanix_sensor = read_calibration(seq / "calib").T_applanix_radar
     else:
         raise DataError(
-            f"{seq}: no applanix/lidar_poses.csv or applanix/radar_poses.csv for the ground truth")
+            f"{seq}: no applanix/lidar_poses.csv or applanix/radar_poses.csv for the 3d ground truth")
     traj = Trajectory(table.t_us, table.T_enu_sensor @ inverse(T_applanix_sensor))
     if camera_csv.is_file():
         cam = read_pose_csv(camera_csv)
-        keep = (traj.t_us >= cam.t_us[0]) & (traj.t_us <= cam.t_us[-1])
-        if not np.any(keep):
-            raise SyncError(f"{seq}: ground-truth poses do not overlap the camera time span")
-        traj = traj[keep]
+        i0, i1 = np.searchsorted(traj.t_us, [cam.t_us[0], cam.t_us[-1]], side="left")
+        if i1 - i0 < 2:
+            raise SyncError(f"{seq}: fewer than 2 ground-truth poses inside the camera time span")
+        traj = traj[int(i0):int(i1)]
     return traj
 
 
-def evaluate_prediction_file(pred_path: str | Path, sequence_dir: str | Path, dim: int = 3) -> KittiResult:
-    """KITTI metric of a pyboreas odometry file against a Boreas sequence folder's ground truth."""
-    pred = read_boreas_odometry(pred_path)
-    return kitti_metrics(load_ground_truth(sequence_dir, dim), pred, dim=dim)
+def in_protocol_frame(pred: Trajectory, pred_frame: str, protocol: Protocol | str | int,
+                      T_applanix_radar: np.ndarray | None = None) -> Trajectory:
+    """The prediction in the protocol's frame: as it is when already there; otherwise through the
+    radar extrinsic, ``T_w_applanix = T_w_radar @ inv(T_applanix_radar)`` (radar -> ``"3d"``) or
+    ``T_w_radar = T_w_applanix @ T_applanix_radar`` (applanix -> ``"2d"``).
+
+    Raises:
+        DataError: any other frame pair (or the radar extrinsic missing for the conversion).
+    """
+    protocol = as_protocol(protocol)
+    if pred_frame == protocol.frame:
+        return pred
+    if T_applanix_radar is not None and {pred_frame, protocol.frame} == {"radar", "applanix"}:
+        T_a_r = np.asarray(T_applanix_radar, dtype=np.float64)
+        T_sensor_target = inverse(T_a_r) if pred_frame == "radar" else T_a_r
+        return Trajectory(pred.t_us, pred.T_world_sensor @ T_sensor_target)
+    raise DataError(f"a {pred_frame}-frame trajectory cannot be evaluated under protocol "
+                    f"{protocol.value}, which needs the {protocol.frame} frame")
+
+
+# --------------------------------------------------------------------------------------------
+# The result record
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ProtocolResult:
+    """One prediction under one protocol.
+
+    Attributes:
+        protocol: the protocol.
+        kitti: the drift, ``None`` when the ground truth is not longer than 100 m.
+        ground_truth, prediction: the matched trajectories the drift is computed on (protocol
+            frame, ground-truth stamps inside the prediction span; 2D both flattened): what
+            :meth:`OdometryResult.write_trajectories` writes, so that pyboreas and ``hybrid
+            metrics`` see exactly these poses.
+    """
+
+    protocol: Protocol
+    kitti: KittiResult | None
+    ground_truth: Trajectory
+    prediction: Trajectory
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{protocol, frame, n_poses, t_err_pct, r_err_deg_per_m, r_err_deg_per_100m,
+        n_segments, per_length}`` (drift values ``None`` when undefined)."""
+        out: dict[str, Any] = {"protocol": self.protocol.value, "frame": self.protocol.frame,
+                               "n_poses": len(self.ground_truth)}
+        if self.kitti is None:
+            out.update(t_err_pct=None, r_err_deg_per_m=None, r_err_deg_per_100m=None,
+                       n_segments=0, per_length=[])
+        else:
+            out.update(self.kitti.to_dict(), n_segments=self.kitti.n_segments)
+        return out
+
+
+def evaluate_protocol(pred: Trajectory, gt: Trajectory, protocol: Protocol | str | int
+                      ) -> ProtocolResult:
+    """Match ``pred`` (already in the protocol's frame) to the protocol ground truth ``gt``
+    (:func:`load_ground_truth`) and compute the drift (flattening the 2D prediction)."""
+    protocol = as_protocol(protocol)
+    gt_m, pred_m = associate(gt, pred)
+    if protocol is Protocol.RADAR_2D:
+        pred_m = Trajectory(pred_m.t_us, flatten_2d(pred_m.T_world_sensor))
+    kitti = kitti_metrics(gt_m, pred_m, protocol) if has_kitti_segments(gt_m) else None
+    return ProtocolResult(protocol, kitti, gt_m, pred_m)
+
+
+HEADLINE = Protocol.RADAR_2D  # the protocol whose drift metrics.json also states at the top level
+
+
+@dataclass(frozen=True)
+class OdometryResult:
+    """Everything known about one predicted trajectory: what printing, saving and plotting take.
+
+    Attributes:
+        name: the trajectory's name (``open_loop``, ``smoothed``, ...): its file names.
+        frame: the frame of ``prediction``.
+        prediction: the trajectory as estimated (all stamps, full SE(3)).
+        ground_truth: the ground truth at ``prediction``'s stamps and frame, or ``None``.
+        protocols: the result under each protocol whose ground truth the sequence has.
+        ate: ATE of ``prediction`` against ``ground_truth``, or ``None``.
+        stats: further statistics (NEES, coverage, timings) by name, JSON-ready.
+        settings: how the numbers were made (sequence, protocol definitions), JSON-ready.
+    """
+
+    name: str
+    frame: str
+    prediction: Trajectory
+    ground_truth: Trajectory | None = None
+    protocols: Mapping[Protocol, ProtocolResult] = field(default_factory=dict)
+    ate: AteResult | None = None
+    stats: Mapping[str, Any] = field(default_factory=dict)
+    settings: Mapping[str, Any] = field(default_factory=dict)
+
+    def kitti(self, protocol: Protocol | str | int) -> KittiResult | None:
+        """The drift under ``protocol`` (``None``: no ground truth for it, or under 100 m)."""
+        res = self.protocols.get(as_protocol(protocol))
+        return None if res is None else res.kitti
+
+    def to_dict(self) -> dict[str, Any]:
+        """The metrics.json entry of this trajectory.
+
+        ``kitti_2d`` / ``kitti_3d``: :meth:`ProtocolResult.to_dict` (``None`` without that
+        ground truth); ``t_err_pct``, ``r_err_deg_per_m``, ``r_err_deg_per_100m``, ``per_length``:
+        the :data:`HEADLINE` protocol's; ``ate_m``, ``ate_anchored_m``; then :attr:`stats`.
+        """
+        out: dict[str, Any] = {}
+        for protocol in Protocol:
+            res = self.protocols.get(protocol)
+            out[protocol.key] = None if res is None else res.to_dict()
+        head = out[HEADLINE.key] or {}
+        for key in ("t_err_pct", "r_err_deg_per_m", "r_err_deg_per_100m"):
+            out[key] = head.get(key)
+        out["per_length"] = head.get("per_length", [])
+        out["ate_m"] = None if self.ate is None else self.ate.rmse_m
+        out["ate_anchored_m"] = None if self.ate is None else self.ate.rmse_anchored_m
+        out.update(self.stats)
+        return out
+
+    def with_stats(self, **stats: Any) -> OdometryResult:
+        """A copy with ``stats`` added."""
+        return OdometryResult(self.name, self.frame, self.prediction, self.ground_truth,
+                              self.protocols, self.ate, {**self.stats, **stats}, self.settings)
+
+    def write_trajectories(self, directory: str | Path) -> list[Path]:
+        """Write the prediction and, under ``gt/`` with the same file name, its ground truth:
+        ``<name>_<frame>.{txt,tum}`` as estimated, and ``kitti_2d/`` / ``kitti_3d/`` the
+        poses each protocol scored (so ``evo_ape tum gt/X.tum X.tum -a`` prints :attr:`ate`,
+        and pyboreas or ``hybrid metrics`` on the protocol files print the drift)."""
+        directory = Path(directory)
+        files = write_trajectory_files(directory, self.name, self.prediction, self.frame)
+        if self.ground_truth is not None:
+            files += write_trajectory_files(directory / "gt", self.name, self.ground_truth, self.frame)
+        for protocol, res in self.protocols.items():
+            sub = directory / protocol.key
+            files += write_trajectory_files(sub, self.name, res.prediction, protocol.frame)
+            files += write_trajectory_files(sub / "gt", self.name, res.ground_truth, protocol.frame)
+        return files
+
+
+def evaluate_trajectory(name: str, prediction: Trajectory, sequence_dir: str | Path,
+                        T_applanix_radar: np.ndarray, ground_truth: Trajectory | None = None,
+                        frame: str = "radar", stats: Mapping[str, Any] | None = None
+                        ) -> OdometryResult:
+    """Evaluate one predicted trajectory of a sequence under both protocols, and its ATE.
+
+    Args:
+        name: trajectory name (file names, metrics.json key).
+        prediction: ``T_world_sensor`` in ``frame`` (the pipeline's: radar frame, radar stamps).
+        sequence_dir: the Boreas sequence folder (its pose files are the ground truth).
+        T_applanix_radar: (4, 4) radar extrinsic, for the ``"3d"`` protocol.
+        ground_truth: the ground truth at the prediction's stamps and frame (for ATE), if any.
+        frame: the frame of ``prediction`` and ``ground_truth``.
+        stats: further statistics to carry (NEES, coverage, ...).
+
+    A protocol whose ground-truth files the sequence lacks is left out (no error).
+    """
+    protocols: dict[Protocol, ProtocolResult] = {}
+    for protocol in Protocol:
+        if not has_ground_truth(sequence_dir, protocol):
+            continue
+        gt = load_ground_truth(sequence_dir, protocol)
+        pred = in_protocol_frame(prediction, frame, protocol, T_applanix_radar)
+        protocols[protocol] = evaluate_protocol(pred, gt, protocol)
+    ate_res = ate(ground_truth, prediction) if ground_truth is not None else None
+    settings = {"sequence": str(sequence_dir), "frame": frame,
+                "protocols": {p.key: PROTOCOL_SETTINGS[p] for p in protocols}}
+    return OdometryResult(name, frame, prediction, ground_truth, protocols, ate_res,
+                          dict(stats or {}), settings)
+
+
+PROTOCOL_SETTINGS = {
+    Protocol.RADAR_2D: "radar frame at applanix/radar_poses.csv stamps, ground truth and "
+                       "prediction flattened to SE(2), segments every 4 frames",
+    Protocol.APPLANIX_3D: "Applanix frame at applanix/lidar_poses.csv stamps inside the camera "
+                          "span, segments every 10 frames",
+}
+
+
+def evaluate_prediction_file(pred_path: str | Path, sequence_dir: str | Path,
+                             protocol: Protocol | str | int | None = None,
+                             frame: str | None = None) -> ProtocolResult:
+    """KITTI drift of a trajectory file (Boreas odometry, or ``.tum``) against a sequence folder.
+
+    The file's frame is what it declares (:func:`hybrid.trajectory.read_frame`) or ``frame``;
+    the protocol is ``protocol`` or the one of that frame (radar: ``"2d"``, applanix: ``"3d"``).
+
+    Raises:
+        DataError: ``frame`` contradicts the file; the file's frame is not the protocol's; no
+            frame and no protocol given; and the reader and metric errors.
+    """
+    declared = read_frame(pred_path)
+    if frame is not None and declared is not None and frame != declared:
+        raise DataError(f"{pred_path}: the file says frame {declared!r}, --frame says {frame!r}")
+    frame = frame or declared
+    if protocol is None:
+        by_frame = {p.frame: p for p in Protocol}
+        if frame is None:
+            raise DataError(f"{pred_path}: the file declares no frame; pass --frame "
+                            f"({'/'.join(by_frame)}) or --protocol (2d/3d)")
+        if frame not in by_frame:
+            raise DataError(f"{pred_path}: no odometry protocol evaluates the {frame} frame "
+                            "(2d: radar, 3d: applanix)")
+        protocol = by_frame[frame]
+    protocol = as_protocol(protocol)
+    if frame is not None and frame != protocol.frame:
+        raise DataError(f"{pred_path}: trajectory in the {frame} frame, but protocol "
+                        f"{protocol.value} compares the {protocol.frame} frame")
+    return evaluate_protocol(read_trajectory(pred_path), load_ground_truth(sequence_dir, protocol),
+                             protocol)

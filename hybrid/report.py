@@ -4,7 +4,8 @@ from __future__ import annotations
 import math
 from typing import Any, Iterable, Mapping, Sequence
 
-from hybrid.metrics import KittiResult
+from hybrid.errors import DataError
+from hybrid.metrics import KittiResult, ProtocolResult
 
 
 def _fmt(value: Any, digits: int = 3) -> str:
@@ -36,29 +37,51 @@ def format_kitti_table(result: KittiResult) -> str:
     return table + f"\n\nr_err = {result.r_err_deg_per_m:.6f} deg/m"
 
 
+def format_protocol_result(result: ProtocolResult, source: Any = "") -> str:
+    """``hybrid metrics``' output: the protocol line, then :func:`format_kitti_table`.
+
+    Raises:
+        DataError: the drift is undefined (ground truth not longer than 100 m).
+    """
+    p = result.protocol
+    if result.kitti is None:
+        raise DataError(f"{source}: the ground truth matched over {len(result.ground_truth)} poses "
+                        f"is not longer than 100 m: no KITTI drift under protocol {p.value}")
+    head = (f"protocol {p.value} ({p.frame} frame), {len(result.ground_truth)} poses, "
+            f"{result.ground_truth.path_length_m():.1f} m")
+    return head + "\n\n" + format_kitti_table(result.kitti)
+
+
 NEES_NOTE = ("NEES (1 per dimension = consistent): open_loop, each frame's relative pose against "
              "its own covariance; smoothed rows, the trajectory's marginal pose covariances.")
 
 
 def format_comparison(metrics: Mapping[str, Mapping[str, Any]]) -> str:
-    """Open-loop vs smoothed (vs smoothed+GNSS) table of ``run-sequence``'s metrics.json."""
+    """Open-loop vs smoothed (vs smoothed+GNSS) table of ``run-sequence``'s metrics.json: the
+    drift under both Boreas protocols, ATE and NEES, then the 2d drift per segment length."""
     names = [n for n in ("open_loop", "smoothed", "smoothed_gnss") if n in metrics]
-    lengths = sorted({int(r["length_m"]) for n in names for r in metrics[n].get("per_length", [])})
-    headers = ["trajectory", "t_err [%]", "r_err [deg/100m]", "ATE [m]", "NEES/6"]
+    headers = ["trajectory", "t_err 2d [%]", "r_err 2d [deg/100m]", "t_err 3d [%]",
+               "r_err 3d [deg/100m]", "ATE [m]", "NEES/6"]
     rows = []
     for n in names:
         m = metrics[n]
+        k2, k3 = m.get("kitti_2d") or {}, m.get("kitti_3d") or {}
         nees = m.get("nees")
-        rows.append((n, m.get("t_err_pct"), m.get("r_err_deg_per_100m"), m.get("ate_m"),
+        rows.append((n, k2.get("t_err_pct"), k2.get("r_err_deg_per_100m"), k3.get("t_err_pct"),
+                     k3.get("r_err_deg_per_100m"), m.get("ate_m"),
                      None if nees is None else nees / 6.0))
     out = [markdown_table(headers, rows)]
     if any(metrics[n].get("nees") is not None for n in names):
         out.append(NEES_NOTE)
-    if lengths:
+    for key in ("kitti_2d", "kitti_3d"):
+        per_name = {n: (metrics[n].get(key) or {}).get("per_length", []) for n in names}
+        lengths = sorted({int(r["length_m"]) for rows_ in per_name.values() for r in rows_})
+        if not lengths:
+            continue
         per = []
         for n in names:
-            by_len = {int(r["length_m"]): r for r in metrics[n].get("per_length", [])}
+            by_len = {int(r["length_m"]): r for r in per_name[n]}
             per.append([n] + [by_len[L]["t_err_pct"] if L in by_len else None for L in lengths])
-        out.append("t_err [%] per segment length [m]:")
+        out.append(f"t_err [%] per segment length [m], protocol {key[-2:]}:")
         out.append(markdown_table(["trajectory"] + [str(L) for L in lengths], per, 2))
     return "\n\n".join(out)

@@ -14,6 +14,11 @@ into the world frame), the project's convention everywhere. The file formats dif
 * **KITTI** (12 values per line, no stamps): ``T_world_sensor`` upper 3x4, row-major. Stamps are
   not stored; the reader takes them from the caller (default ``0, 1, 2, ...``).
 
+Every file the project writes says its frame (the sensor whose ``T_world_sensor`` it holds):
+TUM files in a first comment line ``# frame: radar`` (evo skips ``#`` lines); Boreas odometry
+files, which pyboreas reads without skipping comments, in the file name, ``<name>_<frame>.txt``
+(pyboreas maps ``<sequence>_<anything>.txt`` to its sequence). :func:`read_frame` reads either.
+
 Readers accept a path or a text stream (``io.StringIO``); writers accept a path (written
 atomically) or a stream. Malformed lines raise :class:`~hybrid.errors.DataError` naming the
 source, the 1-based line, and expected versus found value counts; stamps must be strictly
@@ -38,6 +43,10 @@ Source = Union[str, Path, IO[str]]
 
 _US_PER_S = 1_000_000
 _N_POSE = 12  # upper 3x4 of a pose, row-major
+
+# Sensor frames a trajectory file can be in (the frame of ``T_world_sensor``).
+FRAMES = ("radar", "applanix", "lidar", "camera")
+_FRAME_KEY = "frame:"
 
 
 @dataclass(frozen=True)
@@ -276,9 +285,12 @@ def read_tum(src: Source) -> Trajectory:
     return Trajectory(np.asarray(stamps, dtype=np.int64), np.stack(poses))
 
 
-def write_tum(dst: Source, traj: Trajectory) -> None:
-    """Write ``traj`` as TUM (stamps in seconds with 6 decimals, i.e. exact µs)."""
-    lines = []
+def write_tum(dst: Source, traj: Trajectory, frame: str | None = None) -> None:
+    """Write ``traj`` as TUM (stamps in seconds with 6 decimals, i.e. exact µs).
+
+    ``frame`` (one of :data:`FRAMES`) goes into the header line ``# frame: <frame>``.
+    """
+    lines = [] if frame is None else [f"# {_FRAME_KEY} {_check_frame(frame, _source_name(dst))}"]
     for t, T in zip(traj.t_us, traj.T_world_sensor):
         t = int(t)
         stamp = f"{t // _US_PER_S}.{t % _US_PER_S:06d}"
@@ -316,8 +328,80 @@ def write_kitti(dst: Source, traj: Trajectory) -> None:
     _write_text(dst, "".join(line + "\n" for line in lines))
 
 
-def as_text(writer, traj: Trajectory) -> str:  # type: ignore[no-untyped-def]
+# --------------------------------------------------------------------------------------------
+# Frame of a file
+# --------------------------------------------------------------------------------------------
+
+def _check_frame(frame: str, where: str) -> str:
+    if frame not in FRAMES:
+        raise DataError(f"{where}: unknown frame {frame!r}; expected one of {', '.join(FRAMES)}")
+    return frame
+
+
+def boreas_file_name(name: str, frame: str) -> str:
+    """``<name>_<frame>.txt``: the Boreas odometry file name that carries its frame."""
+    return f"{name}_{_check_frame(frame, name)}.txt"
+
+
+def _frame_from_header(lines: list[str], where: str) -> str | None:
+    for line in lines:
+        text = line.strip()
+        if not text:
+            continue
+        if not text.startswith("#"):
+            return None  # the header ends at the first pose line
+        body = text[1:].strip()
+        if body.lower().startswith(_FRAME_KEY):
+            return _check_frame(body[len(_FRAME_KEY):].strip(), where)
+    return None
+
+
+def _frame_from_name(path: Path) -> str | None:
+    tail = path.stem.rsplit("_", 1)
+    return tail[1] if len(tail) == 2 and tail[1] in FRAMES else None
+
+
+def read_frame(src: Source) -> str | None:
+    """The frame a trajectory file declares: its ``# frame:`` header line, else (for a path) the
+    ``_<frame>`` suffix of its name; ``None`` if it declares none.
+
+    Raises:
+        DataError: unknown frame name in the header; header and name disagree; unreadable file.
+    """
+    name = _source_name(src)
+    if not isinstance(src, (str, Path)):
+        pos = src.tell() if src.seekable() else None
+        text = src.read()
+        if pos is not None:
+            src.seek(pos)
+        return _frame_from_header(text.splitlines(), name)
+    header = _frame_from_header(_read_lines(src), name)
+    from_name = _frame_from_name(Path(src))
+    if header and from_name and header != from_name:
+        raise DataError(f"{name}: header says frame {header!r} but the file name says {from_name!r}")
+    return header or from_name
+
+
+def as_text(writer, traj: Trajectory, **kwargs) -> str:  # type: ignore[no-untyped-def]
     """Convenience: the text a writer (``write_tum`` ...) would produce for ``traj``."""
     buf = io.StringIO()
-    writer(buf, traj)
+    writer(buf, traj, **kwargs)
     return buf.getvalue()
+
+
+def write_trajectory_files(directory: str | Path, name: str, traj: Trajectory, frame: str
+                           ) -> list[Path]:
+    """``<directory>/<name>_<frame>.txt`` (Boreas odometry) and ``<name>_<frame>.tum`` (TUM with
+    the ``# frame:`` header), each written atomically. Returns the two paths."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    txt = directory / boreas_file_name(name, frame)
+    tum = txt.with_suffix(".tum")
+    write_boreas_odometry(txt, traj)
+    write_tum(tum, traj, frame=frame)
+    return [txt, tum]
+
+
+def read_trajectory(path: str | Path) -> Trajectory:
+    """Read a ``.tum`` file as TUM and anything else as Boreas odometry."""
+    return read_tum(path) if Path(path).suffix.lower() == ".tum" else read_boreas_odometry(path)

@@ -12,9 +12,11 @@ from hybrid.data.calib import Calibration, write_calibration
 from hybrid.data.poses import PoseTable, write_pose_csv
 from hybrid.errors import DataError, SyncError
 from hybrid.geometry import boreas_rotation, compose_relative, inverse, make_pose, rot_x, rot_z, so3_exp
-from hybrid.metrics import (ate, evaluate_prediction_file, flatten_2d, kitti_metrics,
-                            load_ground_truth, nees, rpe, umeyama_se3)
-from hybrid.trajectory import Trajectory, write_boreas_odometry
+from hybrid.data.poses import read_pose_csv
+from hybrid.geometry import boreas_angles
+from hybrid.metrics import (ate, consistency, evaluate_prediction_file, evaluate_trajectory, flatten_2d,
+                            has_kitti_segments, kitti_metrics, load_ground_truth, nees, rpe, segment_errors, umeyama_se3)
+from hybrid.trajectory import Trajectory, read_frame, read_tum, write_boreas_odometry
 
 DEMO = Path("/work/shared/boreas-demo")
 SEQ = "boreas-2021-08-05-13-34"
@@ -40,7 +42,7 @@ def _expected_segments(n: int, step: int) -> list[tuple[int, int]]:
 
 def test_acceptance_real_pyboreas_fixture() -> None:
     """DESIGN §4 reference: t_err 1.1094 %, r_err 0.00442 deg/m."""
-    res = evaluate_prediction_file(DEMO / f"pred/3d/{SEQ}.txt", DEMO / f"gt/{SEQ}")
+    res = evaluate_prediction_file(DEMO / f"pred/3d/{SEQ}.txt", DEMO / f"gt/{SEQ}", "3d").kitti
     assert res.t_err_pct == pytest.approx(1.1094, abs=5e-4)
     assert res.r_err_deg_per_m == pytest.approx(0.00442, abs=2e-5)
     assert res.r_err_deg_per_100m == pytest.approx(100 * res.r_err_deg_per_m)
@@ -102,13 +104,16 @@ def test_2d_step_and_flattening() -> None:
     T[:, 2, 3] = np.sin(np.arange(n) / 50.0)  # hills
     T[:, :3, :3] = rot_x(0.02)  # constant pitch-like tilt
     gt = Trajectory(gt3.t_us, T)
-    res2 = kitti_metrics(gt, gt, dim=2)  # pyboreas flattens only the ground truth
+    res2 = kitti_metrics(gt, gt, "2d")  # both flattened
     # Distances come from the flattened ground truth (exact 1 m steps); first frame every 4 frames.
     assert res2.n_segments == len(_expected_segments(n, 4))
-    assert res2.t_err_pct > 0.1
-    assert kitti_metrics(gt, gt, dim=2, flatten_pred=True).t_err_pct == pytest.approx(0.0, abs=1e-9)
-    with pytest.raises(ValueError, match="dim must be 2 or 3, got 4"):
-        kitti_metrics(gt, gt, dim=4)
+    assert res2.t_err_pct == pytest.approx(0.0, abs=1e-9)
+    # pyboreas flattens only the ground truth: the unflattened prediction then scores > 0
+    _, t_err, _ = segment_errors(flatten_2d(gt.T_world_sensor), gt.T_world_sensor, 4)
+    assert 100 * t_err.mean() > 0.1
+    assert kitti_metrics(gt, gt, 2).n_segments == res2.n_segments  # the devkit's dim names work
+    with pytest.raises(ValueError, match="unknown odometry protocol 4"):
+        kitti_metrics(gt, gt, 4)
 
 
 def test_flatten_2d_rounds_roll_pitch_to_multiples_of_pi() -> None:
@@ -135,8 +140,18 @@ def test_association_by_interpolation() -> None:
 
 def test_too_short_for_kitti() -> None:
     gt = _straight(50)
-    with pytest.raises(DataError, match="path of 49.0 m over 50 matched poses is shorter than the shortest KITTI segment \\(100 m\\)"):
+    with pytest.raises(DataError, match="path of 49.0 m over 50 matched poses is not longer than the shortest KITTI segment \\(100 m\\)"):
         kitti_metrics(gt, gt)
+
+
+def test_cut_off_is_strictly_longer_than_100_m() -> None:
+    """The one cut-off (pyboreas' ``dist[l] > dist[f] + L``): 100.0 m has no segment, 101 m one."""
+    exactly = _straight(101)
+    assert exactly.path_length_m() == 100.0 and not has_kitti_segments(exactly)
+    with pytest.raises(DataError, match="not longer than the shortest KITTI segment"):
+        kitti_metrics(exactly, exactly)
+    longer = _straight(102)
+    assert has_kitti_segments(longer) and kitti_metrics(longer, longer).n_segments == 1
 
 
 def test_umeyama_recovers_transform() -> None:
@@ -202,12 +217,155 @@ def test_evaluate_radar_fallback_and_camera_crop(tmp_path: Path) -> None:
     write_pose_csv(seq / "applanix/radar_poses.csv", _table(enu_radar))
     write_pose_csv(seq / "applanix/camera_poses.csv", _table(traj[5:-5]))
     gt = load_ground_truth(seq)
-    assert len(gt) == len(traj) - 10
-    np.testing.assert_allclose(gt.T_world_sensor, traj.T_world_sensor[5:-5], atol=1e-8)
+    # pyboreas' crop: from the first stamp >= the first camera stamp up to, excluding, the first
+    # stamp >= the last camera stamp
+    assert len(gt) == len(traj) - 11
+    np.testing.assert_allclose(gt.T_world_sensor, traj.T_world_sensor[5:-6], atol=1e-8)
     write_boreas_odometry(tmp_path / "boreas-sim.txt", traj)
-    res = evaluate_prediction_file(tmp_path / "boreas-sim.txt", seq)
+    res = evaluate_prediction_file(tmp_path / "boreas-sim.txt", seq, "3d").kitti
     assert res.t_err_pct == pytest.approx(0.0, abs=1e-6) and res.n_segments > 0
     (seq / "applanix/radar_poses.csv").unlink()
     with pytest.raises(DataError, match="no applanix/lidar_poses.csv or applanix/radar_poses.csv"):
         load_ground_truth(seq)
 
+
+
+# --------------------------------------------------------------------------------------------
+# The devkit's own values (tests/fixtures/pyboreas_values.json, benchmarks/pyboreas_values.py)
+# --------------------------------------------------------------------------------------------
+
+FIXTURES = Path(__file__).resolve().parent / "fixtures"
+DEVKIT = json.loads((FIXTURES / "pyboreas_values.json").read_text())
+
+
+def _values_script():
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "pyboreas_values.py"
+    spec = importlib.util.spec_from_file_location("pyboreas_values", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _assert_devkit(res, expected: dict) -> None:
+    assert res.t_err_pct == pytest.approx(expected["t_err_pct"], rel=1e-3)
+    assert res.r_err_deg_per_m == pytest.approx(expected["r_err_deg_per_m"], rel=1e-3)
+    assert res.n_segments == expected["n_segments"]
+    ours = {row["length_m"]: row for row in res.per_length}
+    for row in expected["per_length"]:
+        assert ours[row["length_m"]]["n_segments"] == row["n_segments"]
+        assert ours[row["length_m"]]["t_err_pct"] == pytest.approx(row["t_err_pct"], rel=1e-3)
+        assert ours[row["length_m"]]["r_err_deg_per_100m"] == pytest.approx(
+            100 * row["r_err_deg_per_m"], rel=1e-3)
+
+
+@pytest.fixture(scope="module")
+def sim_run(tmp_path_factory):
+    """The drifted prediction of the committed simulated sequence, evaluated and written."""
+    script = _values_script()
+    out = tmp_path_factory.mktemp("pyboreas") / "trajectories"
+    return script.sim_sequence(), out, script.evaluate_drifted(script.sim_sequence(), out)
+
+
+@pytest.mark.parametrize("protocol", ["2d", "3d"])
+def test_both_protocols_equal_pyboreas_on_the_written_files(sim_run, protocol) -> None:
+    seq, out, result = sim_run
+    expected = DEVKIT[f"sim_kitti_{protocol}"]
+    _assert_devkit(result.kitti(protocol), expected)
+    assert len(result.protocols[protocol].ground_truth) == expected["n_poses"]
+    # `hybrid metrics` on the written protocol file (its frame from the file name) prints the same
+    frame = "radar" if protocol == "2d" else "applanix"
+    again = evaluate_prediction_file(out / f"kitti_{protocol}/drifted_{frame}.txt", seq)
+    assert again.protocol.value == protocol
+    assert again.kitti.t_err_pct == pytest.approx(result.kitti(protocol).t_err_pct, rel=1e-9)
+    tum = evaluate_prediction_file(out / f"kitti_{protocol}/drifted_{frame}.tum", seq)
+    assert tum.kitti.t_err_pct == pytest.approx(result.kitti(protocol).t_err_pct, rel=1e-9)
+
+
+def test_native_radar_file_scores_the_2d_protocol_and_ate_equals_evo(sim_run) -> None:
+    seq, out, result = sim_run
+    native = evaluate_prediction_file(out / "drifted_radar.txt", seq)  # unflattened, radar frame
+    assert native.protocol.value == "2d"
+    assert native.kitti.t_err_pct == pytest.approx(result.kitti("2d").t_err_pct, rel=1e-9)
+    assert result.ate.rmse_m == pytest.approx(DEVKIT["sim_ape"]["ape_rmse_m"], rel=1e-6)
+    gt = read_tum(out / "gt/drifted_radar.tum")
+    pred = read_tum(out / "drifted_radar.tum")
+    assert np.array_equal(gt.t_us, pred.t_us) and read_frame(out / "gt/drifted_radar.tum") == "radar"
+    d = result.to_dict()
+    assert d["kitti_2d"]["t_err_pct"] == d["t_err_pct"] == result.kitti("2d").t_err_pct
+    assert d["kitti_3d"]["t_err_pct"] == result.kitti("3d").t_err_pct
+    assert d["kitti_3d"]["frame"] == "applanix" and d["ate_m"] == result.ate.rmse_m
+    json.dumps(d)
+
+
+@pytest.mark.parametrize("protocol", ["2d", "3d"])
+def test_real_drive_radar_prediction_equals_pyboreas(tmp_path, protocol) -> None:
+    """The same drift on the real demo drive's radar poses: pyboreas' compute_kitti_metrics."""
+    result = _values_script().evaluate_drifted(DEMO / "gt" / SEQ, tmp_path)
+    _assert_devkit(result.kitti(protocol), DEVKIT[f"demo_radar_kitti_{protocol}"])
+
+
+def test_real_fixture_equals_pyboreas() -> None:
+    res = evaluate_prediction_file(DEMO / f"pred/3d/{SEQ}.txt", DEMO / f"gt/{SEQ}", "3d").kitti
+    _assert_devkit(res, DEVKIT["demo_kitti_3d"])
+
+
+def test_true_roll_and_pitch_score_zero_once_flattened(sim_run) -> None:
+    seq, _, _ = sim_run
+    table = read_pose_csv(seq / "applanix/radar_poses.csv")
+    truth = Trajectory(table.t_us, table.T_enu_sensor)
+    rph = boreas_angles(truth.T_world_sensor[:, :3, :3])
+    assert np.ptp(rph[:, 1]) > 0.01  # the real drive's pitch varies
+    gt2 = load_ground_truth(seq, "2d")
+    assert kitti_metrics(gt2, truth, "2d").t_err_pct == pytest.approx(0.0, abs=1e-6)
+    # without flattening the prediction (pyboreas' radar evaluation of a 3D trajectory) it does not
+    _, t_err, _ = segment_errors(gt2.T_world_sensor, truth.T_world_sensor, 4)
+    assert 100 * t_err.mean() > 0.3
+
+
+def test_frame_mismatch_is_refused(sim_run) -> None:
+    seq, out, _ = sim_run
+    with pytest.raises(DataError, match="in the applanix frame, but protocol 2d compares the radar frame"):
+        evaluate_prediction_file(out / "kitti_3d/drifted_applanix.txt", seq, "2d")
+    with pytest.raises(DataError, match="in the radar frame, but protocol 3d"):
+        evaluate_prediction_file(out / "drifted_radar.tum", seq, "3d")
+    with pytest.raises(DataError, match="the file says frame 'radar', --frame says 'applanix'"):
+        evaluate_prediction_file(out / "drifted_radar.tum", seq, frame="applanix")
+    with pytest.raises(DataError, match="declares no frame; pass --frame"):
+        evaluate_prediction_file(DEMO / f"pred/3d/{SEQ}.txt", DEMO / f"gt/{SEQ}")
+    assert evaluate_prediction_file(DEMO / f"pred/3d/{SEQ}.txt", DEMO / f"gt/{SEQ}",
+                                    frame="applanix").protocol.value == "3d"
+
+
+def test_cli_metrics_mismatch_is_one_line_exit_2(sim_run, capsys) -> None:
+    from hybrid.cli import main
+
+    seq, out, result = sim_run
+    assert main(["metrics", str(out / "kitti_3d/drifted_applanix.txt"), str(seq), "--protocol", "2d"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "protocol 2d compares the radar frame" in err
+    assert main(["metrics", str(out / "kitti_3d/drifted_applanix.txt"), str(seq), "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    expected = result.protocols["3d"].to_dict()
+    assert set(printed) == set(expected) and printed["n_poses"] == expected["n_poses"]
+    assert printed["t_err_pct"] == pytest.approx(expected["t_err_pct"], rel=1e-9)
+
+
+def test_no_ground_truth_leaves_the_protocols_out(tmp_path) -> None:
+    pred = _wiggly(300)
+    (tmp_path / "seq").mkdir()
+    result = evaluate_trajectory("smoothed", pred, tmp_path / "seq", np.eye(4))
+    d = result.to_dict()
+    assert d["kitti_2d"] is None and d["kitti_3d"] is None and d["t_err_pct"] is None
+    assert d["ate_m"] is None
+    files = result.write_trajectories(tmp_path / "out")
+    assert sorted(f.name for f in files) == ["smoothed_radar.tum", "smoothed_radar.txt"]
+
+
+def test_consistency_known_answer() -> None:
+    e = np.array([[0.5, 3.0], [-1.5, 0.1]])
+    C = np.tile(np.eye(2), (2, 1, 1))
+    res = consistency(e, C)
+    assert res["nees"] == pytest.approx(np.mean([0.25 + 9.0, 2.25 + 0.01]))
+    assert res["cov_1sigma"] == 0.5 and res["cov_2sigma"] == 0.75

@@ -157,3 +157,56 @@ def test_kitti_default_stamps_and_orthonormalisation() -> None:
     Rb = traj.T_world_sensor[0, :3, :3]
     np.testing.assert_allclose(Rb.T @ Rb, np.eye(3), atol=1e-14)
     np.testing.assert_allclose(Rb, R, atol=1e-4)
+
+
+# --- the frame a file declares ----------------------------------------------------------------
+
+def test_tum_frame_header_round_trip_stream_and_file(tmp_path: Path) -> None:
+    from hybrid.trajectory import read_frame, write_tum
+
+    traj = _random_traj(7)
+    text = as_text(write_tum, traj, frame="applanix")
+    assert text.splitlines()[0] == "# frame: applanix"
+    stream = io.StringIO(text)
+    assert read_frame(stream) == "applanix"
+    back = read_tum(stream)  # read_frame leaves the stream where it was
+    np.testing.assert_array_equal(back.t_us, traj.t_us)
+    np.testing.assert_allclose(back.T_world_sensor, traj.T_world_sensor, atol=1e-12)
+    path = tmp_path / "x.tum"
+    write_tum(path, traj, frame="radar")
+    assert read_frame(path) == "radar"
+    assert read_frame(io.StringIO(as_text(write_tum, traj))) is None
+
+
+def test_boreas_frame_in_the_file_name(tmp_path: Path) -> None:
+    from hybrid.trajectory import boreas_file_name, read_frame, read_trajectory, write_trajectory_files
+
+    traj = _random_traj(5)
+    txt, tum = write_trajectory_files(tmp_path, "smoothed", traj, "radar")
+    assert (txt.name, tum.name) == ("smoothed_radar.txt", "smoothed_radar.tum")
+    assert txt.read_text().splitlines()[0].split()[0] == str(traj.t_us[0])  # no header: pyboreas reads it
+    assert read_frame(txt) == read_frame(tum) == "radar"
+    for path in (txt, tum):
+        np.testing.assert_allclose(read_trajectory(path).T_world_sensor, traj.T_world_sensor, atol=1e-9)
+    assert boreas_file_name("boreas-2021-08-05-13-34_icp", "applanix") == "boreas-2021-08-05-13-34_icp_applanix.txt"
+    plain = tmp_path / "boreas-2021-08-05-13-34.txt"
+    write_boreas_odometry(plain, traj)
+    assert read_frame(plain) is None
+
+
+def test_frame_errors(tmp_path: Path) -> None:
+    from hybrid.trajectory import boreas_file_name, read_frame, write_tum
+
+    traj = _random_traj(3)
+    with pytest.raises(DataError, match="unknown frame 'enu'; expected one of radar, applanix, lidar, camera"):
+        write_tum(io.StringIO(), traj, frame="enu")
+    with pytest.raises(DataError, match="unknown frame 'body'"):
+        boreas_file_name("x", "body")
+    bad = tmp_path / "x.tum"
+    bad.write_text("# frame: sonar\n" + as_text(write_tum, traj))
+    with pytest.raises(DataError, match=r"x.tum: unknown frame 'sonar'"):
+        read_frame(bad)
+    clash = tmp_path / "smoothed_applanix.tum"
+    write_tum(clash, traj, frame="radar")
+    with pytest.raises(DataError, match="header says frame 'radar' but the file name says 'applanix'"):
+        read_frame(clash)
