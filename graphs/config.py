@@ -102,7 +102,7 @@ class GraphConfig:
     # [s] window of the ISAM2 pass that starts batch LM; 0 = full ISAM2. Full ISAM2 costs more
     # as the sequence grows (1000 states: ~37 s, against ~5 s with a 10 s window;
     # benchmarks/bench_graph.py), but the window's estimates drift without GNSS and started LM
-    # in a wrong minimum on one test drive of eight (docs/RESULTS.md, session 4); use a window
+    # in a wrong minimum on one test drive of eight (docs/RESULTS.md); use a window
     # for long sequences only.
     batch_init_lag_s: float = 0.0
     lm_max_iterations: int = 100
