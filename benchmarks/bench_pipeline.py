@@ -102,7 +102,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
 
     if args.checkpoint is not None:
-        from hybrid.pipeline.inference import load_model
+        from hybrid.checkpoint import load_model
 
         model, cfg, _ = load_model(args.checkpoint, args.device)
         what = f"checkpoint {args.checkpoint}"

@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hybrid.data.dataset import FrameWindowDataset, collate  # noqa: E402
 from hybrid.errors import HybridError  # noqa: E402
-from hybrid.pipeline.inference import load_model  # noqa: E402
+from hybrid.checkpoint import load_model  # noqa: E402
 from network.kabsch import position_in_next_scan  # noqa: E402
 
 

@@ -61,7 +61,7 @@ def write_tuned_checkpoint(src: Path, dst: Path, overrides: list[str], note: str
     """Copy of checkpoint ``src`` with ``graph.*`` ``overrides`` in its stored config (weights,
     loss weights and metrics kept; optimizer and RNG state dropped: a file to ship, not to
     resume)."""
-    from hybrid.train.checkpoint import load_checkpoint, save_checkpoint
+    from hybrid.checkpoint import load_checkpoint, save_checkpoint
 
     ckpt = load_checkpoint(src)
     config = config_from_dict(merge(config_to_dict(ckpt.config), parse_overrides(overrides)))

@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from hybrid.errors import HybridError
-from hybrid.train.checkpoint import save_checkpoint
+from hybrid.checkpoint import save_checkpoint
 from network.raci_net import RaciNet
 from tiny import tiny_config
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from hybrid.pipeline.inference import load_model
+from hybrid.checkpoint import load_model
 from network.config import FusionMode
 from hybrid.pipeline.run_sequence import DEFAULT_CHECKPOINT
 

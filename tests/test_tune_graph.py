@@ -32,7 +32,7 @@ def test_tune_graph_sweeps_on_cached_outputs(long_tiny_sequence, tiny_checkpoint
     assert "best by smoothed t_err: --set graph.learned_cov_scale=" in run.stdout
     assert (out / "tuning.md").read_text().startswith("# Graph tuning")
     # the tuned copy carries the best settings in its config, the same weights, and a note
-    from hybrid.train.checkpoint import load_checkpoint
+    from hybrid.checkpoint import load_checkpoint
 
     best = min(rows, key=lambda r: float(r["smoothed t_err [%]"]))
     src, tuned = load_checkpoint(tiny_checkpoint), load_checkpoint(out / "tuned.pt")

@@ -1,10 +1,11 @@
 """Run RaCI-Net over a whole sequence, in order, carrying the temporal state.
 
-Shared by training validation, ``hybrid run-sequence`` and ``hybrid evaluate``. Frames are fed in
-chunks of consecutive frames (each scan/image encoded once); the LSTM state and the encodings of
-the scan/image two chunks share are carried from chunk to chunk and reset after a gap (frames
-spanning a radar/IMU gap are dropped by the reader, so the state would otherwise bridge an unseen
-interval).
+The batched implementation of the engine's network step (:class:`hybrid.estimator.Estimator`),
+used by training validation: frames are fed in chunks of consecutive frames (each scan/image
+encoded once); the LSTM state and the encodings of the scan/image two chunks share are carried
+from chunk to chunk and reset after a gap (frames spanning a radar gap are dropped by the reader,
+so the state would otherwise bridge an unseen interval). It gives the engine's outputs
+(``tests/test_engine.py``) and is faster on many frames (``benchmarks/bench_replay.py``).
 """
 from __future__ import annotations
 
@@ -149,33 +150,3 @@ def resolve_device(name: str | None) -> torch.device:
     if name in (None, "auto"):
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     return torch.device(name)
-
-
-def load_model(checkpoint: str | Path, device: torch.device | str = "cpu",
-               overrides: tuple[str, ...] = (), config_path: str | Path | None = None):
-    """A trained RaCI-Net and its config from a checkpoint.
-
-    The checkpoint's config is the base; ``config_path``'s ``graph:`` section and ``overrides``
-    (``--set``) apply on top. Overrides of ``model.*`` or size fields of ``data.*`` that would
-    not fit the stored weights are rejected by the strict state_dict load.
-
-    Returns:
-        (model in eval mode on ``device``, Config, Checkpoint)
-    """
-    from hybrid.config import Config, config_from_dict, config_to_dict
-    from hybrid.configio import merge, parse_overrides, read_yaml
-    from hybrid.train.checkpoint import load_checkpoint, load_model_state
-    from network.raci_net import RaciNet
-
-    ckpt = load_checkpoint(checkpoint, map_location="cpu")
-    raw = config_to_dict(ckpt.config)
-    if config_path is not None:
-        extra = read_yaml(config_path)
-        if "graph" in extra:
-            raw = merge(raw, {"graph": extra["graph"]})
-    raw = merge(raw, parse_overrides(list(overrides)))
-    cfg: Config = config_from_dict(raw)
-    model = RaciNet(cfg.model)
-    load_model_state(model, ckpt, checkpoint)
-    model.to(torch.device(device)).eval()
-    return model, cfg, ckpt

@@ -1,4 +1,9 @@
-"""Checkpoints: plain state_dicts + config + loss weights + normalisation + code version.
+"""Checkpoints: plain state_dicts + config + loss weights + normalisation + code version;
+:func:`load_model` (a network and its effective config from a checkpoint).
+
+Settings precedence (one rule for every command): the packaged defaults < the checkpoint's
+stored config (its ``graph:`` section is the recommended graph for that network) < the
+``--config`` file's ``graph:`` section < ``--set`` overrides.
 
 Loading uses ``torch.load(weights_only=True)``: no arbitrary object is ever unpickled (house
 rule 13). Everything stored is a tensor, a number, a string, or a dict/list of those.
@@ -127,3 +132,43 @@ def load_model_state(model: torch.nn.Module, ckpt: Checkpoint, path: str | Path 
         raise CheckpointError(f"checkpoint {path} does not match the model config: "
                               + "; ".join(parts))
     model.load_state_dict(state, strict=True)
+
+
+def effective_config(ckpt: Checkpoint | None, config_path: str | Path | None = None,
+                     overrides: tuple[str, ...] = ()) -> Config:
+    """The config a command runs with (module docstring's precedence). Without a checkpoint (a
+    classical baseline) the base is the packaged defaults, else the checkpoint's config; only
+    the ``graph:`` section of ``config_path`` applies on a checkpoint (its network and data
+    settings are fixed by the weights)."""
+    from hybrid.config import load_config
+    from hybrid.configio import merge, parse_overrides, read_yaml
+
+    if ckpt is None:
+        return load_config(config_path, overrides)
+    raw = config_to_dict(ckpt.config)
+    if config_path is not None:
+        extra = read_yaml(config_path)
+        if "graph" in extra:
+            raw = merge(raw, {"graph": extra["graph"]})
+    raw = merge(raw, parse_overrides(list(overrides)))
+    return config_from_dict(raw)
+
+
+def load_model(checkpoint: str | Path, device: torch.device | str = "cpu",
+               overrides: tuple[str, ...] = (), config_path: str | Path | None = None):
+    """A trained RaCI-Net and its effective config (:func:`effective_config`) from a checkpoint.
+
+    Overrides of ``model.*`` or size fields of ``data.*`` that would not fit the stored weights
+    are rejected by the strict state_dict load.
+
+    Returns:
+        (model in eval mode on ``device``, Config, Checkpoint)
+    """
+    from network.raci_net import RaciNet
+
+    ckpt = load_checkpoint(checkpoint, map_location="cpu")
+    cfg = effective_config(ckpt, config_path, overrides)
+    model = RaciNet(cfg.model)
+    load_model_state(model, ckpt, checkpoint)
+    model.to(torch.device(device)).eval()
+    return model, cfg, ckpt
