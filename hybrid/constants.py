@@ -3,6 +3,7 @@ from __future__ import annotations
 
 # Standard gravity [m/s^2] (CGPM 1901). The only gravity constant in the project.
 GRAVITY_MPS2 = 9.80665
+US_PER_S = 1_000_000  # stamps are int64 microseconds
 
 # --- Boreas sensor rates (DESIGN §4) ---
 RADAR_HZ = 4.0

@@ -4,7 +4,7 @@ An item covers W frames = W + 1 radar stamps ``k .. k + W``::
 
     radar        (W+1, 1, P, P) float32 [0, 1]  cartesian radar (polar_to_cartesian)
     camera       (W+1, 3, H, W) float32 [0, 1]  RGB, resized to the configured size
-    camera_valid (W+1,) bool                    image exists, near its radar stamp, no gap
+    camera_valid (W+1,) bool                    an image within max_camera_offset_s of the stamp
     radar_valid  (W+1,) bool                    scan decoded (False: unreadable, image zeros)
     imu          (W, n, 6) float32              [acc_b(3), omega_b(3)], body frame
     target       (W, 6) float32                 [x, y, z, roll, pitch, yaw] of T_k_k1
@@ -12,7 +12,8 @@ An item covers W frames = W + 1 radar stamps ``k .. k + W``::
     sequence     str, index int                 where the window starts
 
 The image of radar stamp ``k`` is the camera image closest to it, so frame (k, k+1) uses images
-k and k+1. Windows never cross a dropped frame (``EstimationFrame.follows_gap``). Images are read
+k and k+1. Windows never cross a dropped frame (``EstimationFrame.follows_gap``) nor hold a
+frame without a ground-truth target or with an IMU gap. Images are read
 per item (never held in memory); a corrupt radar/camera file gives a zero image with its valid
 flag False and a logged warning, so a single bad file does not stop a training run.
 """
@@ -40,11 +41,15 @@ def window_starts(frames: Sequence[EstimationFrame], window: int, stride: int) -
     """Start positions (into ``frames``) of the windows of ``window`` consecutive frames."""
     starts: list[int] = []
     run_start = 0
+
+    def unusable(f: EstimationFrame) -> bool:  # IMU gap inside, or no ground-truth target
+        return f.imu_gap or not f.has_target
+
     for i in range(len(frames) + 1):
-        if i == len(frames) or (i > run_start and (frames[i].follows_gap or frames[i].imu_gap)):
+        if i == len(frames) or (i > run_start and (frames[i].follows_gap or unusable(frames[i]))):
             starts.extend(range(run_start, i - window + 1, stride))
-            run_start = i + 1 if i < len(frames) and frames[i].imu_gap else i
-        elif frames[i].imu_gap:  # first frame of a run lies in an IMU gap: never train on it
+            run_start = i + 1 if i < len(frames) and unusable(frames[i]) else i
+        elif unusable(frames[i]):  # first frame of a run: never train on it
             run_start = i + 1
     return starts
 

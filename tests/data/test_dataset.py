@@ -79,10 +79,11 @@ def test_windows_do_not_cross_dropped_frames(tmp_path: Path) -> None:
 
 
 def test_window_starts() -> None:
-    class F:  # only follows_gap / imu_gap matter
-        def __init__(self, gap: bool, imu_gap: bool = False) -> None:
+    class F:  # only follows_gap / imu_gap / has_target matter
+        def __init__(self, gap: bool, imu_gap: bool = False, has_target: bool = True) -> None:
             self.follows_gap = gap
             self.imu_gap = imu_gap
+            self.has_target = has_target
     frames = [F(g) for g in (True, False, False, False, True, False)]
     assert window_starts(frames, 2, 1) == [0, 1, 2, 4]
     assert window_starts(frames, 3, 2) == [0]
@@ -91,6 +92,9 @@ def test_window_starts() -> None:
     frames = [F(True), F(False), F(False, True), F(False), F(False)]
     assert window_starts(frames, 2, 1) == [0, 3]
     assert window_starts([F(True, True), F(False), F(False)], 2, 1) == [1]
+    # so does a frame without a ground-truth target
+    frames = [F(True), F(False), F(False, has_target=False), F(False), F(False)]
+    assert window_starts(frames, 2, 1) == [0, 3]
 
 
 def test_corrupt_radar_and_camera_become_invalid(tmp_path: Path) -> None:
@@ -112,8 +116,9 @@ def test_camera_gap_is_invalid_per_stamp(tmp_path: Path) -> None:
     path = write_sequence(tmp_path, Synth(n_radar=6, camera_blackout_us=blackout))
     with pytest.warns(GapWarning):
         ds = FrameWindowDataset([path], CFG, window=5)
-    # frames 1..3 overlap the camera gap: stamps 1..4 are invalid, 0 and 5 valid
-    assert ds[0]["camera_valid"].tolist() == [True, False, False, False, False, True]
+    # stamps 2 and 3 (0.5 s, 0.75 s) have no image within 0.1 s; 1 and 4 have one (0.28 s,
+    # 0.98 s) although their frames touch the 0.38 .. 0.98 s gap: validity is per stamp
+    assert ds[0]["camera_valid"].tolist() == [True, True, False, False, True, True]
 
 
 def test_bad_window_raises(seq_dir: Path) -> None:

@@ -12,7 +12,7 @@ from synth import (RADAR_PERIOD_US, T0_US, Synth, body_pose, calibration, radar_
 
 from hybrid.constants import GRAVITY_MPS2
 from hybrid.data.config import DataConfig
-from hybrid.data.frames import GapWarning, build_frames, find_gaps
+from hybrid.data.frames import GapWarning, build_frames, camera_for_stamp, find_gaps
 from hybrid.data.imu import ImuData, write_imu_csv
 from hybrid.data.poses import read_pose_csv
 from hybrid.data.sequence import BoreasSequence
@@ -115,7 +115,7 @@ def test_imu_gap_flags_overlapping_frames(tmp_path: Path) -> None:
     assert window_starts(frames, 2, 1) == [0, 3]
 
 
-def test_camera_gap_marks_camera_invalid(tmp_path: Path) -> None:
+def test_camera_gap_invalidates_the_stamps_without_a_close_image(tmp_path: Path) -> None:
     blackout = (T0_US + 450_000, T0_US + 900_000)  # images at 0.48 .. 0.88 s missing
     seq = BoreasSequence(write_sequence(tmp_path, Synth(n_radar=6, camera_blackout_us=blackout)))
     with pytest.warns(GapWarning, match=r"1 camera gap\(s\)"):
@@ -123,8 +123,19 @@ def test_camera_gap_marks_camera_invalid(tmp_path: Path) -> None:
     assert len(frames) == 5  # camera gaps never drop frames
     gap_frames = [f.index for f in frames if f.camera_gap]
     assert gap_frames == [1, 2, 3]  # frames overlapping the 0.38 .. 0.98 s gap
-    assert all(f.camera_valid == (False, False) for f in frames if f.camera_gap)
-    assert frames[0].camera_valid == (True, True) and frames[4].camera_valid == (True, True)
+    # per radar stamp: 0.25 s (image at 0.28 s) and 1.0 s (0.98 s) have an image within 0.1 s,
+    # 0.5 s and 0.75 s do not; a shared stamp has one flag in both its frames
+    assert [f.camera_valid for f in frames] == [(True, True), (True, False), (False, False),
+                                                (False, True), (True, True)]
+
+
+def test_camera_for_stamp_rule() -> None:
+    cams = np.array([100, 200, 300], np.int64) * 1000  # µs
+    assert camera_for_stamp(cams, 240_000, 0.1) == 1
+    assert camera_for_stamp(cams, 250_000, 0.1) == 1  # a tie goes to the earlier image
+    assert camera_for_stamp(cams, 260_000, 0.1) == 2
+    assert camera_for_stamp(cams, 401_000, 0.1) is None  # 101 ms from the closest
+    assert camera_for_stamp(np.zeros(0, np.int64), 0, 0.1) is None
 
 
 def test_without_camera_every_frame_is_camera_invalid(tmp_path: Path) -> None:
@@ -140,11 +151,32 @@ def test_single_scan_gives_no_frames(tmp_path: Path) -> None:
     assert build_frames(BoreasSequence(write_sequence(tmp_path, Synth(n_radar=1)))) == []
 
 
-def test_missing_radar_poses_raise(tmp_path: Path) -> None:
+def test_without_radar_poses_frames_have_no_target(tmp_path: Path) -> None:
     path = write_sequence(tmp_path, Synth(n_radar=3))
     (path / "applanix" / "radar_poses.csv").unlink()
-    with pytest.raises(DataError, match=r"radar_poses\.csv: ground-truth pose file not found"):
-        build_frames(BoreasSequence(path))
+    frames = build_frames(BoreasSequence(path))
+    assert len(frames) == 2  # ground truth is for labels only
+    assert not any(f.has_target for f in frames)
+    assert np.all(np.isnan(frames[0].target)) and np.all(np.isnan(frames[0].T_rel_gt))
+    from hybrid.data.dataset import window_starts
+
+    assert window_starts(frames, 1, 1) == []  # nothing to train on
+
+
+def test_frames_outside_the_ground_truth_span_are_kept_without_target(tmp_path: Path) -> None:
+    path = write_sequence(tmp_path, Synth(n_radar=6))
+    gt = path / "applanix" / "radar_poses.csv"
+    t3 = int(BoreasSequence(path).radar_stamps_us[3])
+    header, *rows = gt.read_text().splitlines()
+    # radar stamps 4 and 5 lose their pose (the stamp is the first column)
+    kept = [r for r in rows if int(r.split(",")[0]) <= t3]
+    gt.write_text("\n".join([header, *kept]) + "\n")
+    frames = build_frames(BoreasSequence(path))
+    assert len(frames) == 5
+    assert [f.has_target for f in frames] == [True, True, True, False, False]
+    from hybrid.data.dataset import window_starts
+
+    assert window_starts(frames, 2, 1) == [0, 1]
 
 
 def test_find_gaps() -> None:
