@@ -89,6 +89,18 @@ def tangent_cov_to_network(pose_vec: np.ndarray, cov_rot_trans: np.ndarray) -> n
     return 0.5 * (out + out.T)
 
 
+# The permutation between the two component orders, [t(3), r(3)] <-> [rot(3), trans(3)].
+_T_R_TO_ROT_TRANS = np.r_[3, 4, 5, 0, 1, 2]
+
+
+def swap_blocks(cov: np.ndarray) -> np.ndarray:
+    """(6, 6) ``cov`` with its translation and rotation blocks swapped: ``[t, r]`` order to
+    ``[rot, trans]`` and back (the permutation is its own inverse). Only the order changes, no
+    Jacobian: for per-component sigma floors that GTSAM's order names."""
+    cov = np.asarray(cov, dtype=float)
+    return cov[np.ix_(_T_R_TO_ROT_TRANS, _T_R_TO_ROT_TRANS)]
+
+
 def cov_from_log_var(log_var: np.ndarray) -> np.ndarray:
     """Diagonal (6, 6) covariance from the network's per-component ``log(sigma^2)`` (6,)."""
     return np.diag(np.exp(_check("log_var", log_var, (6,))))

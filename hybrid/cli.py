@@ -85,6 +85,14 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_initial_pose_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--initial-pose", default=None, metavar="POSE",
+                   help="first body (Applanix) pose: 'identity' (default; the GNSS run: 'gnss'), "
+                        "'gnss' (first GNSS fix, heading along the track), or 12 numbers "
+                        "'r11,r12,r13,x,r21,...,z' (rows 1-3 of T_world_applanix, as a Boreas "
+                        "odometry line without its stamp)")
+
+
 def cmd_run_sequence(args: argparse.Namespace) -> int:
     from hybrid.pipeline.run_sequence import run_sequence
 
@@ -97,6 +105,7 @@ def cmd_run_sequence(args: argparse.Namespace) -> int:
         overrides=tuple(args.overrides),
         config_path=args.config,
         device=args.device,
+        initial_pose=args.initial_pose,
     )
     if args.json:
         _print_json(summary.metrics)
@@ -120,6 +129,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         cache_dir=args.cache,
         mode=args.mode,
         open_loop_only=args.open_loop_only,
+        initial_pose=args.initial_pose,
     )
     print(tables)
     return 0
@@ -219,6 +229,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gnss", action="store_true",
                    help="add GNSS factors (applanix/gnss.csv, or derived from ground truth)")
     p.add_argument("--device", default=None, help="torch device (default: cuda if available)")
+    _add_initial_pose_arg(p)
     p.add_argument("--json", action="store_true", help="print metrics.json instead of the table")
     _add_config_args(p)
     p.set_defaults(func=cmd_run_sequence)
@@ -233,6 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="output folder for tables")
     p.add_argument("--no-gnss", action="store_true", help="skip the smoothed+GNSS trajectory")
     p.add_argument("--no-plots", action="store_true", help="skip the per-sequence plots")
+    _add_initial_pose_arg(p)
     p.add_argument("--open-loop-only", action="store_true",
                    help="no factor graph: only the open-loop trajectory and the per-frame "
                         "covariance consistency (screening networks in a fraction of the time)")

@@ -130,6 +130,12 @@ def to_dict(obj: Any) -> Any:
     return obj
 
 
+def to_yaml(obj: Any) -> str:
+    """YAML text of a (nested) config dataclass, in field order: the effective config a command
+    writes beside its results (``config.yaml``), loadable again with ``--config``."""
+    return yaml.safe_dump(to_dict(obj), sort_keys=False)
+
+
 def parse_overrides(overrides: list[str] | tuple[str, ...]) -> dict[str, Any]:
     """Turn ``["model.fusion=soft", "train.epochs=3"]`` into a nested dict (values parsed as YAML)."""
     tree: dict[str, Any] = {}

@@ -13,34 +13,33 @@ time::
 When a radar frame ``(k-1, k)`` is processed: as soon as its inputs are complete, i.e.
 
 * IMU: a sample at or after ``t_k`` has arrived (the IMU stream is the clock);
-* camera (when the model uses it): the image closest to each radar stamp is known: an image
-  stamped ``>= t_k`` arrived, or the IMU passed ``t_k + max_camera_offset_s`` (then the closest
-  so far is used if within the offset, else the camera is flagged missing; when the closest is
-  within the offset but the camera went silent, the estimator waits until the silence is a gap,
-  ``max_gap_camera_s``, so that the flag matches the reader's).
+* camera (when the model uses it): the image of each radar stamp is known: an image stamped
+  ``>= t_k`` arrived, or the IMU passed ``t_k + max_camera_offset_s``. The image of a stamp is
+  chosen by the reader's rule (:func:`hybrid.data.frames.camera_for_stamp`: the closest image,
+  valid within ``max_camera_offset_s``), once per stamp, so the two frames sharing a stamp see
+  the same image and flag.
 
-Per frame the inputs are built exactly as the reader builds them (``polar_to_cartesian``,
-``resize_camera``, ``resample_imu``, ``slice``-style IMU for the preintegration), the network runs
+This class is the estimation engine of the project: ``hybrid run-sequence`` and ``hybrid
+evaluate`` replay a recorded sequence through it (:mod:`hybrid.pipeline.replay`). Per frame the
+inputs are built exactly as the reader builds them (``polar_to_cartesian``, ``resize_camera``,
+``resample_imu``, the raw samples around the interval for the preintegration), the network runs
 one ``RaciNet.step`` with its temporal state carried, the output goes through
 ``hybrid.bridge.network_to_measurement`` and ``IncrementalSmoother.add_state``.
 
 Degraded input (a warning on the ``hybrid`` logger, never a crash):
 
-* camera missing/late/in a gap: the frame runs with the camera flagged missing (one warning per
-  outage); camera validity is decided per frame like ``build_frames`` (closest image within
-  ``max_camera_offset_s`` of both stamps, no camera gap overlapping the frame);
+* camera missing/late/in a blackout: the stamps without an image within
+  ``max_camera_offset_s`` are flagged camera-missing (one warning per outage);
 * radar scans more than ``max_gap_radar_s`` apart: the interval is propagated with the IMU only
-  (``add_state(t, None, imu)``) and the network's temporal state is reset, as
-  ``predict_sequence`` does after a gap;
+  (``add_state(t, None, imu)``) and the network's temporal state is reset;
 * an IMU gap inside a frame: the network sees the linearly interpolated IMU (as
   ``resample_imu`` gives it), the graph replaces the IMU factor by its gap bridge;
 * radar and IMU both missing over an interval: the graph restarts at the next frame from the
   latest estimate moved at constant velocity (``result()`` covers the new segment).
 
-Differences from the offline path (documented, tested): the offline reader merges the camera
-flags of two neighbouring frames at a shared radar stamp inside a chunk, the estimator uses each
-frame's own flags; the two agree everywhere except next to a camera gap. The offline reader drops
-frames overlapping an IMU gap (and the incremental smoother then fails); the estimator keeps them.
+The batched network path (:func:`hybrid.pipeline.inference.predict_sequence`, windows of
+frames, used by training validation) computes the same network step over the reader's frames;
+``tests/test_engine.py`` holds the two equal.
 """
 from __future__ import annotations
 
@@ -59,10 +58,11 @@ from graphs.config import GraphConfig, SolverKind
 from graphs.smoother import IncrementalSmoother, InitialState
 from graphs.types import GnssFix, ImuSamples, RelativePoseMeasurement, StateEstimate
 from hybrid.bridge import adjoint, network_to_measurement, tangent_cov_to_network
-from hybrid.constants import GRAVITY_MPS2
+from hybrid.constants import GRAVITY_MPS2, US_PER_S
 from hybrid.data.calib import Calibration
 from hybrid.data.camera import resize_camera
 from hybrid.data.config import DataConfig
+from hybrid.data.frames import camera_for_stamp
 from hybrid.data.imu import ImuData, ImuFrame, resample_imu
 from hybrid.data.radar import RadarScan, polar_to_cartesian
 from hybrid.errors import DataError, GraphError, HybridError, SyncError
@@ -70,9 +70,6 @@ from hybrid.geometry import inverse, pose_to_vec
 from hybrid.pipeline.smoothing import initial_state, pose_frame_extrinsic
 
 log = logging.getLogger(__name__)
-
-_US_PER_S = 1_000_000
-
 
 @dataclass(frozen=True)
 class EstimatorOptions:
@@ -91,6 +88,9 @@ class EstimatorOptions:
         cache_encodings: reuse the network's encoding of a frame's second radar scan and camera
             image as the next frame's first (``RaciNet`` stream cache): the same outputs, each
             scan and image encoded once instead of twice.
+        camera_latency_s: how much later than the IMU a camera image may arrive [s]: the
+            image of a radar stamp ``t`` is decided once an image at or after ``t`` arrived or
+            the IMU passed ``t + max_camera_offset_s + camera_latency_s``.
     """
 
     use_gnss: bool = False
@@ -100,6 +100,7 @@ class EstimatorOptions:
     max_pending_s: float = 10.0
     timing_history: int = 10_000
     cache_encodings: bool = True
+    camera_latency_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -122,6 +123,7 @@ class PoseEstimate:
         rel_pose_radar: (6,) network relative pose ``[t, rpy]`` of the frame ending here (frame of
             ``data.pose_frame``), None for the first and IMU-only states.
         rel_cov_t_rpy_radar: (6, 6) its network covariance, same order; None likewise.
+        rel_masks: the network's attention masks of that frame ``{name: (D,)}``; None likewise.
         used_radar: the network ran on a radar pair for this interval (False: first state or
             IMU-only propagation over a radar gap).
         used_camera: the network saw a valid camera pair.
@@ -147,6 +149,7 @@ class PoseEstimate:
     network_s: float = 0.0
     graph_s: float = 0.0
     initial: bool = False
+    rel_masks: Optional[dict[str, np.ndarray]] = None
 
     @property
     def imu_only(self) -> bool:
@@ -199,7 +202,7 @@ class Estimator:
     """Streaming RaCI-Net + ISAM2 estimator (see the module docstring).
 
     Args:
-        checkpoint: a checkpoint path (``hybrid.pipeline.inference.load_model``), or None when
+        checkpoint: a checkpoint path (``hybrid.checkpoint.load_model``), or None when
             ``model`` and ``config`` are given.
         calib: the vehicle's calibration (``T_applanix_radar`` maps network poses to the body).
         T_w_b0: (4, 4) body pose at the first radar stamp that starts a frame (default identity).
@@ -219,7 +222,7 @@ class Estimator:
 
         self.device = torch.device(device)
         if checkpoint is not None:
-            from hybrid.pipeline.inference import load_model
+            from hybrid.checkpoint import load_model
 
             model, config, _ = load_model(checkpoint, self.device, overrides)
         elif model is None or config is None:
@@ -265,6 +268,7 @@ class Estimator:
         self._prev_radar: Optional[tuple[int, np.ndarray]] = None
         self._pending: deque[_Interval] = deque()
         self._smoother: Optional[IncrementalSmoother] = None
+        self._segments: list = []  # SmootherResult of each segment closed by a graph restart
         self._net_state = None
         self._net_cache, self._net_cache_t_us = None, None  # encodings of the scan/image at a stamp
         self._latest: Optional[PoseEstimate] = None
@@ -315,6 +319,11 @@ class Estimator:
             raise GraphError("Estimator.result: no state yet (push radar, IMU and camera first)")
         return self._smoother.result()
 
+    def segments(self) -> list:
+        """Every graph segment so far, oldest first (``SmootherResult`` each): the segments
+        closed by a restart (radar and IMU both missing), then the current one (full ISAM2)."""
+        return self._segments + ([self._smoother.result()] if self._smoother is not None else [])
+
     # ------------------------------------------------------------------------------ messages
 
     def _check_order(self, sensor: str, t_us: int) -> None:
@@ -363,7 +372,7 @@ class Estimator:
                                 "(expected finite power in [0, 1])")
             self._check_order("radar", t)
             img = img.astype(np.float32, copy=False)
-        pending_s = (t - self._pending[0].t0_us) / _US_PER_S if self._pending else 0.0
+        pending_s = (t - self._pending[0].t0_us) / US_PER_S if self._pending else 0.0
         if pending_s > self.options.max_pending_s:
             raise SyncError(f"radar scan at t={t} us: {len(self._pending)} radar frame(s) "
                             f"({pending_s:.2f} s) still wait for IMU up to t={self._pending[0].t1_us} us "
@@ -372,7 +381,7 @@ class Estimator:
         self._last_t["radar"] = t
         if self._prev_radar is not None:
             t_prev, img_prev = self._prev_radar
-            gap = (t - t_prev) > self.data_cfg.max_gap_radar_s * _US_PER_S
+            gap = (t - t_prev) > self.data_cfg.max_gap_radar_s * US_PER_S
             self._pending.append(_Interval(t_prev, t, img_prev, img, gap))
         self._prev_radar = (t, img)
         return self._process()
@@ -440,45 +449,28 @@ class Estimator:
         return self._imu_t[-1] if self._imu_t else None
 
     def _choose_camera(self, t_us: int) -> Optional[_CameraChoice]:
-        """The camera image for radar stamp ``t_us`` once it is known, else None (wait)."""
+        """The camera image of radar stamp ``t_us`` once it is known, else None (wait): known
+        when an image stamped at or after ``t_us`` arrived (later ones are farther), or the IMU
+        clock passed ``t_us + max_camera_offset_s + camera_latency_s`` (later ones would be out
+        of the offset).
+        The choice itself is the reader's rule, :func:`hybrid.data.frames.camera_for_stamp`."""
         if t_us in self._cam_choice:
             return self._cam_choice[t_us]
-        clock = self._imu_clock()
-        offset_us = self.data_cfg.max_camera_offset_s * _US_PER_S
+        offset_us = (self.data_cfg.max_camera_offset_s + self.options.camera_latency_s) * US_PER_S
         stamps = self._cam_t
         last = stamps[-1] if stamps else None
         if not self._flushing and not (last is not None and last >= t_us):
+            clock = self._imu_clock()
             if clock is None or clock <= t_us + offset_us:
-                return None
-            # The closest image so far is within the offset, but the camera is silent: wait
-            # until the silence is (or is not) a camera gap, so the flag matches the reader.
-            if (last is not None and t_us - last <= offset_us
-                    and clock - last <= self.data_cfg.max_gap_camera_s * _US_PER_S):
                 return None
         choice = _CameraChoice(None, False)
         if stamps:
             arr = np.fromiter(stamps, dtype=np.int64, count=len(stamps))
-            hi = min(int(np.searchsorted(arr, t_us)), len(arr) - 1)
-            lo = max(hi - 1, 0)
-            k = lo if abs(int(arr[lo]) - t_us) <= abs(int(arr[hi]) - t_us) else hi
-            if abs(int(arr[k]) - t_us) <= offset_us:
+            k = camera_for_stamp(arr, t_us, self.data_cfg.max_camera_offset_s)
+            if k is not None:
                 choice = _CameraChoice(self._cam_img[k], True)
         self._cam_choice[t_us] = choice
         return choice
-
-    def _camera_gap(self, t0_us: int, t1_us: int) -> bool:
-        """A camera gap (images more than ``max_gap_camera_s`` apart, or silent since the last
-        image for that long) overlaps ``[t0, t1]`` (``build_frames`` rule)."""
-        max_us = self.data_cfg.max_gap_camera_s * _US_PER_S
-        arr = np.fromiter(self._cam_t, dtype=np.int64, count=len(self._cam_t))
-        if arr.size >= 2:
-            a, b = arr[:-1], arr[1:]
-            if np.any((b - a > max_us) & (a < t1_us) & (b > t0_us)):
-                return True
-        if arr.size and not self._flushing and arr[-1] < t1_us:
-            clock = self._imu_clock()
-            return clock is not None and clock - int(arr[-1]) > max_us
-        return False
 
     def _ready(self, iv: _Interval) -> bool:
         clock = self._imu_clock()
@@ -517,7 +509,7 @@ class Estimator:
         inside = samples.t_us[(samples.t_us > t0_us) & (samples.t_us < t1_us)]
         edges = np.concatenate([[t0_us], inside, [t1_us]])
         first_ok = samples.t_us[0] <= t0_us
-        return (not first_ok) or bool(np.any(np.diff(edges) > self.graph_cfg.imu_max_gap_s * _US_PER_S))
+        return (not first_ok) or bool(np.any(np.diff(edges) > self.graph_cfg.imu_max_gap_s * US_PER_S))
 
     def _gnss_for(self, t0_us: int, t1_us: int, first: bool) -> list[GnssFix]:
         fixes = []
@@ -530,17 +522,18 @@ class Estimator:
                             "dropped", fix.t_us, t0_us)
         return fixes
 
-    def _network(self, iv: _Interval, imu: ImuData) -> tuple[np.ndarray, np.ndarray, bool]:
-        """One ``RaciNet.step``: relative pose (6,) and covariance (6, 6) (network order)."""
+    def _network(self, iv: _Interval, imu: ImuData
+                 ) -> tuple[np.ndarray, np.ndarray, bool, dict[str, np.ndarray]]:
+        """One ``RaciNet.step``: relative pose (6,), covariance (6, 6) (network order), whether
+        the camera pair was valid, and the attention masks ``{name: (D,)}``."""
         cfg = self.data_cfg
         h, w = cfg.camera_height, cfg.camera_width
         cam_valid = [False, False]
         images = []
         if self._uses_camera:
-            gap = self._camera_gap(iv.t0_us, iv.t1_us)
             for n, t in enumerate((iv.t0_us, iv.t1_us)):
                 c = self._choose_camera(t)
-                cam_valid[n] = bool(c.ok and not gap)
+                cam_valid[n] = bool(c.ok)
                 images.append(c.rgb if cam_valid[n] else np.zeros((h, w, 3), np.uint8))
         dev = self.device
         imu_res = resample_imu(imu, iv.t0_us, iv.t1_us, cfg.imu_samples).astype(np.float32)
@@ -560,16 +553,16 @@ class Estimator:
             self._net_cache, self._net_cache_t_us = out.cache, iv.t1_us
         pose = out.pose[0, 0].double().cpu().numpy()
         cov = out.cov[0, 0].double().cpu().numpy()
-        return pose, cov, bool(cam_valid[0] and cam_valid[1])
+        masks = {name: m[0, 0].float().cpu().numpy() for name, m in out.masks.items()}
+        return pose, cov, bool(cam_valid[0] and cam_valid[1]), masks
 
     def _warn_camera(self, ok: bool, t0_us: int, t1_us: int) -> None:
         if not self._uses_camera:
             return
         if not ok and not self._camera_out:
             log.warning("camera missing for the radar frame [%d, %d] us (no image within %.3f s "
-                        "of a radar stamp, or a camera gap > %.3f s): the network runs with the "
-                        "camera flagged missing until it is back", t0_us, t1_us,
-                        self.data_cfg.max_camera_offset_s, self.data_cfg.max_gap_camera_s)
+                        "of a radar stamp): the network runs with the camera flagged missing "
+                        "until it is back", t0_us, t1_us, self.data_cfg.max_camera_offset_s)
         elif ok and self._camera_out:
             log.info("camera back at the radar frame [%d, %d] us", t0_us, t1_us)
         self._camera_out = not ok
@@ -588,11 +581,11 @@ class Estimator:
             if self._smoother is None:
                 log.warning("radar gap [%d, %d] us (%.3f s > max_gap_radar_s %.3f s) before the "
                             "first frame: skipped", iv.t0_us, iv.t1_us,
-                            (iv.t1_us - iv.t0_us) / _US_PER_S, self.data_cfg.max_gap_radar_s)
+                            (iv.t1_us - iv.t0_us) / US_PER_S, self.data_cfg.max_gap_radar_s)
                 return []
             log.warning("radar gap [%d, %d] us (%.3f s > max_gap_radar_s %.3f s): propagated with "
                         "the IMU only; network state reset", iv.t0_us, iv.t1_us,
-                        (iv.t1_us - iv.t0_us) / _US_PER_S, self.data_cfg.max_gap_radar_s)
+                        (iv.t1_us - iv.t0_us) / US_PER_S, self.data_cfg.max_gap_radar_s)
             samples = self._imu_samples(imu, iv.t0_us, iv.t1_us)
             imu_gap = self._imu_gap(samples, iv.t0_us, iv.t1_us)
             self._warn_imu_gap(imu_gap, iv.t0_us, iv.t1_us)
@@ -606,7 +599,7 @@ class Estimator:
             self._net_state = None
             return []
         t_start = time.perf_counter()
-        pose, cov, cam_ok = self._network(iv, imu)
+        pose, cov, cam_ok, masks = self._network(iv, imu)
         net_s = time.perf_counter() - t_start
         self._warn_camera(cam_ok, iv.t0_us, iv.t1_us)
         meas = network_to_measurement(pose, cov, self._T_b_pose, iv.t0_us, iv.t1_us)
@@ -619,7 +612,7 @@ class Estimator:
             out.append(self._start(iv.t0_us, meas))
         fixes = self._gnss_for(iv.t0_us, iv.t1_us, first=first)
         out.append(self._add(iv.t1_us, meas, samples, fixes, pose, cov, True, cam_ok, not imu_gap,
-                             net_s))
+                             net_s, masks))
         return out
 
     def _restart(self, iv: _Interval) -> list[PoseEstimate]:
@@ -629,11 +622,12 @@ class Estimator:
         last = self._latest
         T = last.T_w_b.copy()
         if np.all(np.isfinite(last.vel_w)):
-            T[:3, 3] += last.vel_w * (iv.t1_us - last.t_us) / _US_PER_S
+            T[:3, 3] += last.vel_w * (iv.t1_us - last.t_us) / US_PER_S
         log.warning("radar gap and IMU gap over [%d, %d] us: no measurement of the motion; the "
                     "graph restarts at the next frame from the latest estimate (constant velocity)",
                     iv.t0_us, iv.t1_us)
         self.T_w_b0 = T
+        self._segments.append(self._smoother.result())
         self._smoother = None
         return []
 
@@ -653,7 +647,8 @@ class Estimator:
 
     def _add(self, t_us: int, meas: Optional[RelativePoseMeasurement], samples: ImuSamples,
              fixes: list[GnssFix], pose: Optional[np.ndarray], cov: Optional[np.ndarray],
-             used_radar: bool, used_camera: bool, used_imu: bool, net_s: float) -> PoseEstimate:
+             used_radar: bool, used_camera: bool, used_imu: bool, net_s: float,
+             masks: Optional[dict[str, np.ndarray]] = None) -> PoseEstimate:
         t_start = time.perf_counter()
         try:
             est = self._smoother.add_state(t_us, meas, samples, fixes)
@@ -664,11 +659,11 @@ class Estimator:
             self.timings["network_s"].append(net_s)
         self.timings["graph_s"].append(graph_s)
         return self._record(est, pose, cov, used_radar, used_camera, used_imu, len(fixes), net_s,
-                            graph_s)
+                            graph_s, masks=masks)
 
     def _record(self, est: StateEstimate, pose, cov, used_radar: bool, used_camera: bool,
                 used_imu: bool, n_gnss: int, net_s: float, graph_s: float,
-                initial: bool = False) -> PoseEstimate:
+                initial: bool = False, masks: Optional[dict[str, np.ndarray]] = None) -> PoseEstimate:
         T_w_r = est.T_w_b @ self.T_b_r
         cov_r = np.full((6, 6), np.nan)
         if np.all(np.isfinite(est.cov_rot_trans)):
@@ -682,7 +677,7 @@ class Estimator:
             cov_rot_trans=est.cov_rot_trans, cov_t_rpy_radar=cov_r,
             rel_pose_radar=pose, rel_cov_t_rpy_radar=cov, used_radar=used_radar,
             used_camera=used_camera, used_imu=used_imu, n_gnss=n_gnss, network_s=net_s,
-            graph_s=graph_s, initial=initial)
+            graph_s=graph_s, initial=initial, rel_masks=masks)
         self._latest = rec
         self._n_states += 1
         return rec

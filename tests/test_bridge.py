@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hybrid.bridge import (adjoint, measurement_to_network, network_cov_to_tangent,
+from hybrid.bridge import (adjoint, swap_blocks, measurement_to_network, network_cov_to_tangent,
                            network_to_measurement, tangent_cov_to_network, vec_to_tangent_jacobian)
 from hybrid.errors import GraphError
 from hybrid.geometry import inverse, make_pose, se3_exp, se3_log, vec_to_pose
@@ -164,3 +164,15 @@ def test_real_motion_network_noise_gives_consistent_marginals(boreas_demo):
         err = np.array([se3_log(inverse(a) @ b) for a, b in zip(res.T_w_b, T_enu_b)])
         values.append(nees(err, res.cov_rot_trans))
     assert 3.0 <= np.mean(values) <= 12.0, np.mean(values)
+
+
+def test_swap_blocks_is_the_identity_pose_jacobian_and_its_own_inverse():
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(6, 6))
+    cov = A @ A.T + 6 * np.eye(6)  # [t, r]
+    swapped = swap_blocks(cov)
+    np.testing.assert_array_equal(swapped[:3, :3], cov[3:, 3:])  # rot block first
+    np.testing.assert_array_equal(swapped[:3, 3:], cov[3:, :3])
+    np.testing.assert_array_equal(swap_blocks(swapped), cov)
+    # at the identity pose the first-order map [t, rpy] -> [omega, v] is exactly this permutation
+    np.testing.assert_allclose(network_cov_to_tangent(np.zeros(6), cov), swapped, atol=1e-12)

@@ -6,6 +6,7 @@ untrained but seeded RaCI-Net saved as a checkpoint, GTSAM ISAM2.
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 import subprocess
 import sys
@@ -16,16 +17,17 @@ import numpy as np
 import pytest
 import torch
 
+from hybrid.checkpoint import load_model, save_checkpoint
 from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import DataError, GraphError, SyncError
 from hybrid.estimator import Estimator, EstimatorOptions
 from hybrid.geometry import inverse, so3_log
-from hybrid.pipeline.inference import load_model, predict_sequence
-from hybrid.pipeline.smoothing import GnssOptions, smooth
+from hybrid.pipeline.inference import predict_sequence
+from hybrid.pipeline.initial_pose import gnss_start_graph, initial_pose
+from hybrid.pipeline.smoothing import GnssOptions, move_result, smooth
 from hybrid.pipeline.sources import RelativePoses
 from hybrid.sim.faults import parse_fault_specs
 from hybrid.sim.writer import simulate_sequence
-from hybrid.train.checkpoint import save_checkpoint
 from network.raci_net import RaciNet
 from tiny import tiny_config, tiny_sim_config
 
@@ -119,15 +121,24 @@ def stream(est: Estimator, seq: BoreasSequence, flush: bool = True) -> list:
 
 
 def offline(seq: BoreasSequence, model, cfg, gnss: GnssOptions | None = None):
-    """The reference: predict_sequence + smooth(mode="incremental"), as run-sequence does."""
+    """A reference from the batched network path: predict_sequence + smooth(mode="incremental")
+    (as evaluate smooths cached network outputs), its states in the estimate's own world (smooth
+    moves a run without GNSS into the ground truth's world for evaluation; undone here)."""
     pred = predict_sequence(model, seq, cfg.data, "cpu", chunk=cfg.train.val_chunk)
     rel = RelativePoses(frames=pred.frames, pose=pred.pose, cov=pred.cov, masks=pred.masks,
                         flags=pred.flags)
-    return pred, smooth(seq, rel, cfg.data, cfg.graph, "incremental", gnss=gnss)
+    ref = smooth(seq, rel, cfg.data, cfg.graph, "incremental", gnss=gnss)
+    if not ref.gnss_fixes:
+        A = ref.ground_truth.T_world_sensor[0] @ inverse(seq.calib.T_applanix_radar)
+        ref = dataclasses.replace(ref, smoothed_result=move_result(ref.smoothed_result, inverse(A)))
+    return pred, ref
 
 
 def start_pose(seq: BoreasSequence, ref) -> np.ndarray:
-    return ref.ground_truth.T_world_sensor[0] @ inverse(seq.calib.T_applanix_radar)
+    """The first pose smooth() starts from: the identity, or the first GNSS fix."""
+    if not ref.gnss_fixes:
+        return np.eye(4)
+    return initial_pose("gnss", ref.gnss_fixes, tuple(seq.metadata["gnss"]["lever_arm_b_m"]))
 
 
 def n_warnings(caplog, text: str) -> int:
@@ -180,6 +191,8 @@ def test_gnss_matches_offline(clean_seq, checkpoint, loaded):
     seq = BoreasSequence(clean_seq, cfg.data)
     _, ref = offline(seq, model, cfg, gnss=GnssOptions())
     arm = tuple(seq.metadata["gnss"]["lever_arm_b_m"])
+    # the GNSS start's looser first-state priors, as smooth() uses them
+    cfg = dataclasses.replace(cfg, graph=gnss_start_graph(cfg.graph, ref.gnss_fixes))
     est = Estimator(None, seq.calib, start_pose(seq, ref), model=model, config=cfg,
                     options=EstimatorOptions(use_gnss=True, gnss_lever_arm_m=arm))
     fixes = seq.gnss()

@@ -12,11 +12,14 @@ Aggregation follows the paper / pyboreas: the KITTI errors are averaged over the
 sequence, then over sequences (per segment length, per weather, and overall).
 
 Writes ``OUT/results.md``, ``OUT/per_sequence.csv``, ``OUT/per_length.csv``,
-``OUT/per_weather.csv`` and ``OUT/results.json`` (atomically).
+``OUT/per_weather.csv`` and ``OUT/results.json`` (atomically), and every model's trajectories
+with their ground truth, ``OUT/trajectories/<model>/<sequence>/``
+(:meth:`hybrid.metrics.OdometryResult.write_trajectories`).
 """
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import logging
@@ -26,16 +29,20 @@ from typing import Any
 
 import numpy as np
 
-from hybrid.config import Config, config_to_dict, load_config
+from hybrid.config import Config, config_to_dict
+from hybrid.configio import to_yaml
 from hybrid.data.sequence import BoreasSequence, find_sequences
 from hybrid.errors import DataError
 from hybrid.geometry import inverse
-from hybrid.pipeline.inference import (ground_truth_trajectory, load_model, predict_sequence,
-                                       resolve_device)
+from hybrid.metrics import evaluate_trajectory
+from hybrid.checkpoint import effective_config, load_model
+from hybrid.pipeline.inference import ground_truth_trajectory, resolve_device
+from hybrid.pipeline.initial_pose import initial_pose as initial_pose_of
+from hybrid.pipeline.replay import replay_sequence
 from hybrid.pipeline.run_sequence import _write_text_atomic
 from hybrid.pipeline.smoothing import (GnssOptions, fit_correlated_errors, frame_error_autocorrelation,
                                        pose_errors, pose_nees, relative_pose_consistency, smooth,
-                                       state_stamps, trajectory_metrics, truth_and_open_loop)
+                                       state_stamps, truth_and_open_loop)
 from hybrid.pipeline.sources import (RelativePoses, load_relative_poses, save_relative_poses,
                                      source_id)
 from hybrid.report import NEES_NOTE, markdown_table
@@ -92,6 +99,24 @@ def mean_motion(train_dir: Path, cfg: Config) -> tuple[np.ndarray, np.ndarray]:
     return targets.mean(0), targets.std(0)
 
 
+def shared_graph(models: list["_Model"]):
+    """One graph config for every model of an evaluation: the first network's (its checkpoint's
+    recommended settings < ``--config`` < ``--set``), else the baselines' (packaged defaults <
+    ``--config`` < ``--set``). A model whose own settings differ is told so on the log (one line
+    naming the fields) and runs with the shared ones. Returns ``(graph, source)``."""
+    first = next((m for m in models if m.model is not None), models[0])
+    graph = first.cfg.graph
+    for m in models:
+        if m.cfg.graph != graph:
+            diff = [f.name for f in dataclasses.fields(graph)
+                    if getattr(graph, f.name) != getattr(m.cfg.graph, f.name)]
+            log.warning("%s: its graph settings differ from %s's in %s; every model runs with "
+                        "%s's (override with --config/--set)", m.spec, first.spec,
+                        ", ".join(diff), first.spec)
+            m.cfg = dataclasses.replace(m.cfg, graph=graph)
+    return graph, first.spec
+
+
 class _Model:
     """A model to evaluate: a checkpoint, or a named classical baseline."""
 
@@ -104,7 +129,7 @@ class _Model:
                 raise DataError(f"unknown baseline {spec!r}; known: "
                                 + ", ".join(BASELINE_PREFIX + b for b in BASELINES))
             self.name, self.model = kind, None
-            self.cfg = load_config(config_path, overrides)
+            self.cfg = effective_config(None, config_path, overrides)
             if kind == "mean-motion":
                 if train_dir is None:
                     raise DataError("baseline:mean-motion needs the training split (train_dir)")
@@ -126,7 +151,7 @@ class _Model:
         if self._source is None:
             cfg = config_to_dict(self.cfg)
             settings = {"model": self.spec if self.model is None else None, "data": cfg["data"],
-                        "network": cfg["model"], "chunk": self.cfg.train.val_chunk}
+                        "network": cfg["model"], "engine": "replay"}
             self._source = source_id(settings, None if self.model is None
                                      else self.model.state_dict())
         return self._source
@@ -158,37 +183,43 @@ class _Model:
             return RelativePoses(frames=frames, pose=np.tile(mean, (len(frames), 1)), cov=cov, masks={})
         if self.model is None:
             return _icp_relative_poses(seq, self.cfg)
-        pred = predict_sequence(self.model, seq, self.cfg.data, self.device,
-                                chunk=self.cfg.train.val_chunk)
-        return RelativePoses(frames=pred.frames, pose=pred.pose, cov=pred.cov, masks=pred.masks,
-                             flags=pred.flags)
+        # The engine (as run-sequence replays a drive); its ISAM2 trajectory is what
+        # smooth(mode="incremental") recomputes from these measurements.
+        rp = replay_sequence(seq, self.model, self.cfg, np.eye(4), device=self.device)
+        return RelativePoses(frames=rp.frames, pose=rp.pose, cov=rp.cov, masks=rp.masks,
+                             flags=rp.flags)
 
 
 def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str = "batch",
                       plot_dir: Path | None = None, cache_dir: Path | None = None,
-                      open_loop_only: bool = False) -> dict[str, Any]:
-    """Metrics of one model on one sequence for each trajectory kind; with ``plot_dir``, also
+                      open_loop_only: bool = False, initial_pose: str | None = None,
+                      traj_dir: Path | None = None) -> dict[str, Any]:
+    """Metrics of one model on one sequence for each trajectory kind
+    (:meth:`hybrid.metrics.OdometryResult.to_dict`); with ``plot_dir``, also
     ``<sequence>_trajectories.png`` and (network models) ``<sequence>_masks.png`` there; with
     ``cache_dir``, the relative poses are cached there (see :meth:`_Model.cached_relative_poses`);
-    with ``open_loop_only``, no smoothing (the open-loop row only)."""
+    with ``open_loop_only``, no smoothing (the open-loop row only); with ``traj_dir``, each
+    trajectory's files there (:meth:`~hybrid.metrics.OdometryResult.write_trajectories`)."""
     seq = BoreasSequence(seq_path, model.cfg.data)
     if model.name == "imu":
-        return _evaluate_imu_only(seq, model.cfg)
+        return _evaluate_imu_only(seq, model.cfg, traj_dir)
     rel = model.cached_relative_poses(seq, cache_dir)
     runs = {}
+    start = None if initial_pose in (None, "gnss") else initial_pose
     if open_loop_only:
-        gt, open_loop = truth_and_open_loop(seq, rel)
+        gt, open_loop = truth_and_open_loop(seq, rel, initial_pose_of(start))
     else:
-        runs["smoothed"] = smooth(seq, rel, model.cfg.data, model.cfg.graph, mode)
-        if use_gnss:
+        runs["smoothed"] = smooth(seq, rel, model.cfg.data, model.cfg.graph, mode, initial=start)
+        if use_gnss and (seq.gnss() is not None or seq.has_poses("radar")):
             runs["smoothed_gnss"] = smooth(seq, rel, model.cfg.data, model.cfg.graph, mode,
-                                           gnss=GnssOptions(rate_hz=1.0, sigma_m=1.5))
+                                           gnss=GnssOptions(rate_hz=1.0, sigma_m=1.5),
+                                           initial=initial_pose)
         gt, open_loop = runs["smoothed"].ground_truth, runs["smoothed"].open_loop
-    gt_body = gt.T_world_sensor @ inverse(seq.calib.T_applanix_radar)
     if plot_dir is not None:
         from hybrid.pipeline import plots
 
-        shown = {"ground truth": gt, "open loop": open_loop}
+        shown = {"ground truth": gt} if gt is not None else {}
+        shown["open loop"] = open_loop
         if "smoothed" in runs:
             shown["smoothed"] = runs["smoothed"].smoothed
         if "smoothed_gnss" in runs:
@@ -198,33 +229,55 @@ def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str =
         if rel.masks:
             t_s = (np.array([f.t0_us for f in rel.frames]) - rel.frames[0].t0_us) * 1e-6
             plots.plot_masks(plot_dir / f"{seq.name}_masks.png", rel.masks, t_s, rel.flags)
+    def record(name: str, traj, stats: dict[str, Any]) -> dict[str, Any]:
+        res = evaluate_trajectory(name, traj, seq.root, seq.calib.T_applanix_radar,
+                                  ground_truth=gt, stats=stats)
+        if traj_dir is not None:
+            res.write_trajectories(traj_dir)
+        return res.to_dict()
+
+    if gt is None:
+        log.warning("%s: no ground truth (applanix/radar_poses.csv): no error can be computed",
+                    seq.name)
+        record("open_loop", open_loop, {})
+        for name, run in runs.items():
+            record(name, run.smoothed, {})
+        return {"sequence": seq.name, "weather": seq.weather, "length_m": open_loop.path_length_m(),
+                "ground_truth": False}
+    gt_body = gt.T_world_sensor @ inverse(seq.calib.T_applanix_radar)
     out: dict[str, Any] = {"sequence": seq.name, "weather": seq.weather,
                            "length_m": gt.path_length_m(),
-                           "open_loop": {**trajectory_metrics(gt, open_loop),
-                                         **relative_pose_consistency(rel, model.cfg.graph)}}
+                           "open_loop": record("open_loop", open_loop,
+                                               relative_pose_consistency(rel, model.cfg.graph))}
     if rel.frames:  # how correlated the frame errors are (for graph.learned_error_correlation)
         acf = frame_error_autocorrelation(rel, model.cfg.graph)
         out["open_loop"]["error_acf"] = [None if not np.isfinite(a) else float(a) for a in acf]
         out["open_loop"]["frame_dt_s"] = float(np.median([(f.t1_us - f.t0_us) * 1e-6 for f in rel.frames]))
     for name, run in runs.items():
-        m = trajectory_metrics(gt, run.smoothed)
-        m["nees"] = pose_nees(run.smoothed_result, gt_body)
-        m.update(coverage(run.smoothed_result, gt_body))
-        out[name] = m
+        out[name] = record(name, run.smoothed, {"nees": pose_nees(run.smoothed_result, gt_body),
+                                                **coverage(run.smoothed_result, gt_body)})
     return out
 
 
-def _evaluate_imu_only(seq: BoreasSequence, cfg: Config) -> dict[str, Any]:
+def _evaluate_imu_only(seq: BoreasSequence, cfg: Config, traj_dir: Path | None = None
+                       ) -> dict[str, Any]:
     """IMU dead reckoning: an open-loop trajectory only (nothing to smooth it with)."""
     from hybrid.baselines.imu_dead_reckoning import imu_dead_reckoning
     from hybrid.data.frames import build_frames
 
+    if not seq.has_poses("radar"):  # dead reckoning starts from the true state
+        log.warning("%s: baseline:imu needs the ground-truth initial state: skipped", seq.name)
+        return {"sequence": seq.name, "weather": seq.weather, "length_m": None, "ground_truth": False}
     frames = build_frames(seq, cfg.data)
     stamps = state_stamps(frames)
     gt = ground_truth_trajectory(seq, stamps, "radar")
     est = imu_dead_reckoning(seq, stamps, cfg.graph)
+    res = evaluate_trajectory("open_loop", est, seq.root, seq.calib.T_applanix_radar,
+                              ground_truth=gt)
+    if traj_dir is not None:
+        res.write_trajectories(traj_dir)
     return {"sequence": seq.name, "weather": seq.weather, "length_m": gt.path_length_m(),
-            "open_loop": trajectory_metrics(gt, est)}
+            "open_loop": res.to_dict()}
 
 
 def _mean(vals: list[float | None]) -> float | None:
@@ -242,6 +295,9 @@ def aggregate(per_seq: list[dict[str, Any]]) -> dict[str, Any]:
         entry = {k: _mean([r.get(k) for r in rows])
                  for k in ("t_err_pct", "r_err_deg_per_100m", "ate_m", "nees", "cov_1sigma",
                            "cov_2sigma")}
+        for key in ("kitti_2d", "kitti_3d"):  # both Boreas protocols, averaged over sequences
+            entry[key] = {k: _mean([(r.get(key) or {}).get(k) for r in rows])
+                          for k in ("t_err_pct", "r_err_deg_per_100m")}
         by_len: dict[int, list] = defaultdict(list)
         for r in rows:
             for pl in r.get("per_length", []):
@@ -302,7 +358,9 @@ def format_results(results: dict[str, dict[str, Any]]) -> tuple[str, dict[str, s
                       for pl in t["per_length"]})
     for model, r in results.items():
         for traj, a in r["aggregate"].items():
-            summary.append([model, traj, a["t_err_pct"], a["r_err_deg_per_100m"], a["ate_m"],
+            k3 = a.get("kitti_3d") or {}
+            summary.append([model, traj, a["t_err_pct"], a["r_err_deg_per_100m"],
+                            k3.get("t_err_pct"), k3.get("r_err_deg_per_100m"), a["ate_m"],
                             a["nees"], a["cov_1sigma"], a["cov_2sigma"]])
             by_len = {pl["length_m"]: pl for pl in a["per_length"]}
             per_len.append([model, traj] + [
@@ -318,9 +376,11 @@ def format_results(results: dict[str, dict[str, Any]]) -> tuple[str, dict[str, s
                                   traj, s[traj].get("t_err_pct"),
                                   s[traj].get("r_err_deg_per_100m"), s[traj].get("ate_m"),
                                   s[traj].get("nees")])
-    h_sum = ["model", "trajectory", "t_err [%]", "r_err [deg/100m]", "ATE [m]", "NEES (6 = ideal)",
-             "1σ cover (0.68)", "2σ cover (0.95)"]
-    md += ["## Overall (KITTI metric averaged over 100–800 m segments, then sequences)", "",
+    h_sum = ["model", "trajectory", "t_err 2d [%]", "r_err 2d [deg/100m]", "t_err 3d [%]",
+             "r_err 3d [deg/100m]", "ATE [m]", "NEES (6 = ideal)", "1σ cover (0.68)",
+             "2σ cover (0.95)"]
+    md += ["## Overall (KITTI drift under the Boreas protocols 2d and 3d, averaged over 100–800 m "
+           "segments, then sequences; the other tables: protocol 2d)", "",
            markdown_table(h_sum, summary), "", NEES_NOTE, ""]
     md += ["## Per segment length (t_err % / r_err °/100 m)", "",
            markdown_table(["model", "trajectory"] + [f"{L} m" for L in lengths], per_len), ""]
@@ -345,7 +405,7 @@ def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str |
              split: str = "test", use_gnss: bool = True, overrides: tuple[str, ...] = (),
              config_path: str | Path | None = None, device: str | None = None,
              mode: str = "batch", plots: bool = True, cache_dir: str | Path | None = None,
-             open_loop_only: bool = False) -> str:
+             open_loop_only: bool = False, initial_pose: str | None = None) -> str:
     """Evaluate every model on every sequence of ``data_dir/split`` (or ``data_dir``); with
     ``plots``, per-sequence trajectory and attention-mask plots go to ``OUT/plots/<model>/``.
 
@@ -353,7 +413,10 @@ def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str |
     ``cache_dir/<model>/<sequence>.npz`` and reused while the network weights, the data/model
     settings and the frames are the same: a rerun with other graph settings (``--set graph.…``)
     then costs only the factor graph. With ``open_loop_only`` no factor graph runs (the
-    open-loop rows only: a quick screen of networks)."""
+    open-loop rows only: a quick screen of networks).
+
+    Every model runs with the same graph settings (:func:`shared_graph`); the effective
+    config goes to ``OUT/config.yaml``. ``initial_pose`` as in ``run-sequence``."""
     data_dir = Path(data_dir)
     root = data_dir / split if (data_dir / split).is_dir() else data_dir
     seqs = find_sequences(root)
@@ -363,16 +426,24 @@ def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str |
     results: dict[str, dict[str, Any]] = {}
     from tqdm import tqdm
 
-    for spec in checkpoints:
-        model = _Model(str(spec), overrides, config_path, dev, train_dir=data_dir / "train")
+    models = [_Model(str(spec), overrides, config_path, dev, train_dir=data_dir / "train")
+              for spec in checkpoints]
+    graph, source = shared_graph(models)
+    for model in models:
+        spec = model.spec
         plot_dir = Path(out_dir) / "plots" / model.name if plots else None
-        per_seq = [evaluate_sequence(model, p, use_gnss, mode, plot_dir, cache_dir, open_loop_only)
+        traj_root = Path(out_dir) / "trajectories" / model.name
+        per_seq = [evaluate_sequence(model, p, use_gnss, mode, plot_dir, cache_dir, open_loop_only,
+                                     initial_pose, traj_root / p.name)
                    for p in tqdm(seqs, desc=f"evaluate {model.name}", unit="seq", disable=None)]
         name = model.name
         while name in results:
             name += "'"
         results[name] = {"spec": str(spec), "sequences": per_seq, "aggregate": aggregate(per_seq)}
     out_dir = Path(out_dir)
+    _write_text_atomic(out_dir / "config.yaml",
+                       f"# graph settings shared by every model, from {source}\n"
+                       + to_yaml(dataclasses.replace(models[0].cfg, graph=graph)))
     md, csvs = format_results(results)
     _write_text_atomic(out_dir / "results.json", json.dumps(results, indent=2))
     for fname, text in csvs.items():

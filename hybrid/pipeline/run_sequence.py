@@ -4,8 +4,12 @@ Without a sequence argument it simulates the embedded default sequence (seeded, 
 same) into ``OUT/default-sequence/`` and runs the shipped checkpoint on it.
 
 Outputs in ``OUT/`` (each written atomically):
-``metrics.json``; ``trajectories/{open_loop,smoothed,smoothed_gnss}.txt`` (Boreas odometry
-format) and ``.tum``; ``trajectories/smoothed_cov.csv`` (t_us + row-major 6x6 marginal
+``metrics.json`` (one :meth:`hybrid.metrics.OdometryResult.to_dict` per trajectory: the
+``kitti_2d`` and ``kitti_3d`` protocols, ATE, NEES); ``trajectories/`` with, per trajectory
+(``open_loop``, ``smoothed``, ``smoothed_gnss``), ``<name>_radar.{txt,tum}`` as estimated (radar
+frame, radar stamps), ``kitti_2d/<name>_radar.*`` and ``kitti_3d/<name>_applanix.*`` (the poses
+each protocol scores), each with its ground truth under ``gt/`` of the same folder and name
+(:meth:`~hybrid.metrics.OdometryResult.write_trajectories`); ``trajectories/smoothed_cov.csv`` (t_us + row-major 6x6 marginal
 covariance, GTSAM order ``[rot_x, rot_y, rot_z, t_x, t_y, t_z]``, body frame);
 ``plots/trajectories.png``, ``segment_errors.png``, ``attention_masks.png``,
 ``covariance_ellipses.png``.
@@ -14,7 +18,6 @@ from __future__ import annotations
 
 import json
 import logging
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,15 +26,15 @@ import numpy as np
 
 from hybrid.data.fileio import write_text_atomic
 from hybrid.data.sequence import BoreasSequence
-from hybrid.errors import CheckpointError, DataError
+from hybrid.errors import CheckpointError
 from hybrid.geometry import inverse
 from hybrid.pipeline import plots
-from hybrid.pipeline.inference import load_model, predict_sequence, resolve_device
-from hybrid.pipeline.smoothing import (GnssOptions, pose_nees, relative_pose_consistency, smooth,
-                                       trajectory_metrics)
+from hybrid.checkpoint import load_model
+from hybrid.pipeline.inference import ground_truth_trajectory, resolve_device
+from hybrid.metrics import evaluate_trajectory
+from hybrid.pipeline.smoothing import pose_nees, relative_pose_consistency
 from hybrid.pipeline.sources import RelativePoses
 from hybrid.report import format_comparison
-from hybrid.trajectory import Trajectory, write_boreas_odometry, write_tum
 
 log = logging.getLogger(__name__)
 
@@ -44,6 +47,7 @@ DEFAULT_TRAJECTORY = "procedural:500"
 DEFAULT_WEATHER = "snow"
 DEFAULT_SEED = 11
 DEFAULT_SEQUENCE_DIR = "default-sequence"
+NO_GT = "no ground truth (applanix/radar_poses.csv): no error can be computed"
 
 
 @dataclass
@@ -60,18 +64,6 @@ def _write_text_atomic(path: Path, text: str) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(path, text)
     return path
-
-
-def _write_traj(out: Path, name: str, traj: Trajectory) -> list[Path]:
-    """Boreas odometry format and TUM, atomically (render to text, then replace)."""
-    import io
-
-    files = []
-    for ext, writer in ((".txt", write_boreas_odometry), (".tum", write_tum)):
-        buf = io.StringIO()
-        writer(buf, traj)
-        files.append(_write_text_atomic(out / f"{name}{ext}", buf.getvalue()))
-    return files
 
 
 def _write_cov_csv(path: Path, t_us: np.ndarray, cov: np.ndarray) -> Path:
@@ -101,8 +93,17 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
                  out_dir: str | Path = "out/run-sequence", mode: str = "batch",
                  use_gnss: bool = False, overrides: tuple[str, ...] = (),
                  config_path: str | Path | None = None, device: str | None = None,
-                 progress: bool = True) -> RunSummary:
-    """Run the network and the smoother on one sequence; evaluate, write, plot."""
+                 progress: bool = True, initial_pose: str | None = None) -> RunSummary:
+    """Replay one sequence through the engine (network, bridge, graph); smooth; evaluate where
+    ground truth exists; write, plot.
+
+    ``initial_pose``: the first body pose (:func:`hybrid.pipeline.replay.initial_pose`:
+    ``identity`` by default, ``gnss``, or 12 numbers). Without ground truth the trajectories are
+    written in that frame and metrics.json says that no error can be computed.
+    """
+    from hybrid.configio import to_yaml
+    from hybrid.pipeline.replay import anchor_to_ground_truth, estimate_sequence
+
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     if checkpoint is None:
@@ -115,66 +116,82 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     seq_path = Path(sequence) if sequence is not None else default_sequence(out_dir)
     seq = BoreasSequence(seq_path, cfg.data)
 
-    t0 = time.perf_counter()
-    pred = predict_sequence(model, seq, cfg.data, dev, chunk=cfg.train.val_chunk,
-                            progress=progress)
-    net_seconds = time.perf_counter() - t0
-    n_cam_missing = int((pred.flags[:, 0] < 0.5).sum())
+    est = estimate_sequence(seq, model, cfg, mode, use_gnss, initial_pose, dev, progress)
+    rp = est.replay
+    n_frames = len(rp.frames)
+    n_cam_missing = int((rp.flags[:, 0] < 0.5).sum())
     if n_cam_missing:
         log.warning("%s: %d of %d frames without a valid camera pair: the network ran with the "
-                    "camera flagged missing", seq.name, n_cam_missing, len(pred.frames))
-    rel = RelativePoses(frames=pred.frames, pose=pred.pose, cov=pred.cov, masks=pred.masks,
-                        flags=pred.flags)
-
-    runs = {"smoothed": smooth(seq, rel, cfg.data, cfg.graph, mode)}
-    if use_gnss:
-        runs["smoothed_gnss"] = smooth(seq, rel, cfg.data, cfg.graph, mode, gnss=GnssOptions())
-    base = runs["smoothed"]
-    gt = base.ground_truth
+                    "camera flagged missing", seq.name, n_cam_missing, n_frames)
+    rel = RelativePoses(frames=rp.frames, pose=rp.pose, cov=rp.cov, masks=rp.masks, flags=rp.flags)
     T_b_r = seq.calib.T_applanix_radar
+    has_gt = seq.has_poses("radar")
+    gt = None
+    if has_gt:
+        gt = ground_truth_trajectory(seq, rp.state_t_us, "radar")
+        est = anchor_to_ground_truth(est, gt.T_world_sensor[0] @ inverse(T_b_r))
 
     metrics: dict[str, Any] = {
         "sequence": seq.name, "weather": seq.weather, "checkpoint": str(checkpoint),
-        "mode": mode, "frames": len(pred.frames), "path_length_m": gt.path_length_m(),
-        "network_ms_per_frame": 1e3 * net_seconds / len(pred.frames),
-        "open_loop": {**trajectory_metrics(gt, base.open_loop),
-                      **relative_pose_consistency(rel, cfg.graph)},
+        "mode": mode, "frames": n_frames,
+        "path_length_m": gt.path_length_m() if gt is not None else est.open_loop.path_length_m(),
+        "network_ms_per_frame": 1e3 * rp.network_seconds / n_frames,
+        "ground_truth": has_gt,
     }
-    for name, run in runs.items():
-        m = trajectory_metrics(gt, run.smoothed)
-        m["nees"] = pose_nees(run.smoothed_result, gt.T_world_sensor @ inverse(T_b_r))
-        m["graph_ms_per_frame"] = 1e3 * run.graph_seconds / len(pred.frames)
-        metrics[name] = m
-
+    # One result record per trajectory: both Boreas protocols, ATE, consistency; it also writes
+    # the files (each with its ground truth beside it) the numbers are computed on.
+    estimates = {"open_loop": est.open_loop, **{name: run.trajectory for name, run in est.runs.items()}}
     traj_dir, plot_dir = out_dir / "trajectories", out_dir / "plots"
-    files = _write_traj(traj_dir, "open_loop", base.open_loop)
-    for name, run in runs.items():
-        files += _write_traj(traj_dir, name, run.smoothed)
-        files.append(_write_cov_csv(traj_dir / f"{name}_cov.csv", run.smoothed_result.t_us,
-                                    run.smoothed_result.cov_rot_trans))
+    files: list[Path] = []
+    for name, traj in estimates.items():
+        stats: dict[str, Any] = {}
+        if name == "open_loop":
+            if gt is not None:
+                stats.update(relative_pose_consistency(rel, cfg.graph))
+        else:
+            run = est.runs[name]
+            if gt is not None:
+                stats["nees"] = pose_nees(run.result, gt.T_world_sensor @ inverse(T_b_r))
+            stats["graph_ms_per_frame"] = 1e3 * run.graph_seconds / n_frames
+        result = evaluate_trajectory(name, traj, seq.root, T_b_r, ground_truth=gt, stats=stats)
+        metrics[name] = result.to_dict()
+        if not result.protocols and result.ate is None:
+            metrics[name]["error"] = NO_GT
+        files += result.write_trajectories(traj_dir)
+    for name, run in est.runs.items():
+        files.append(_write_cov_csv(traj_dir / f"{name}_cov.csv", run.result.t_us,
+                                    run.result.cov_rot_trans))
     files.append(_write_text_atomic(out_dir / "metrics.json", json.dumps(metrics, indent=2)))
+    files.append(_write_text_atomic(out_dir / "config.yaml", to_yaml(cfg)))
 
-    shown = {"ground truth": gt, "open loop": base.open_loop, "smoothed": base.smoothed}
+    base = est.runs["smoothed"]
+    shown = {"open loop": est.open_loop, "smoothed": base.trajectory}
+    if gt is not None:
+        shown = {"ground truth": gt, **shown}
     gnss_xy = None
-    if "smoothed_gnss" in runs:
-        shown["smoothed + GNSS"] = runs["smoothed_gnss"].smoothed
-        gnss_xy = np.array([f.pos_enu[:2] for f in runs["smoothed_gnss"].gnss_fixes]).reshape(-1, 2)
+    if "smoothed_gnss" in est.runs:
+        shown["smoothed + GNSS"] = est.runs["smoothed_gnss"].trajectory
+        gnss_xy = np.array([f.pos_enu[:2] for f in est.runs["smoothed_gnss"].gnss_fixes]).reshape(-1, 2)
     files.append(plots.plot_trajectories(plot_dir / "trajectories.png", shown, gnss_xy,
                                          f"{seq.name} ({seq.weather})"))
-    files.append(plots.plot_segment_errors(
-        plot_dir / "segment_errors.png",
-        {k: metrics[k] for k in ("open_loop", "smoothed", "smoothed_gnss") if k in metrics}))
-    if pred.masks:
-        t_s = (pred.t0_us - pred.t0_us[0]) * 1e-6
-        files.append(plots.plot_masks(plot_dir / "attention_masks.png", pred.masks, t_s,
-                                      pred.flags))
-    res = base.smoothed_result
-    files.append(plots.plot_covariance_ellipses(plot_dir / "covariance_ellipses.png", gt,
-                                                base.smoothed, res.cov_rot_trans,
-                                                res.T_w_b[:, :3, :3]))
-    table = (f"{seq.name} ({seq.weather}), {len(pred.frames)} frames, "
-             f"{gt.path_length_m():.0f} m, mode {mode}\n\n" + format_comparison(metrics)
-             + f"\n\nwritten to {out_dir}")
-    if not pred.frames:
-        raise DataError(f"{seq.root}: no frames")
+    if gt is not None:
+        files.append(plots.plot_segment_errors(
+            plot_dir / "segment_errors.png",
+            {k: metrics[k] for k in ("open_loop", "smoothed", "smoothed_gnss") if k in metrics}))
+    if rp.masks:
+        t0_us = np.array([f.t0_us for f in rp.frames])
+        files.append(plots.plot_masks(plot_dir / "attention_masks.png", rp.masks,
+                                      (t0_us - t0_us[0]) * 1e-6, rp.flags))
+    if gt is not None:
+        res = base.result
+        files.append(plots.plot_covariance_ellipses(plot_dir / "covariance_ellipses.png", gt,
+                                                    base.trajectory, res.cov_rot_trans,
+                                                    res.T_w_b[:, :3, :3]))
+        body = format_comparison(metrics)
+        length = gt.path_length_m()
+    else:
+        body = NO_GT
+        length = est.open_loop.path_length_m()
+    table = (f"{seq.name} ({seq.weather}), {n_frames} frames, {length:.0f} m, mode {mode}\n\n"
+             + body + f"\n\nwritten to {out_dir}")
     return RunSummary(metrics=metrics, table=table, out_dir=out_dir, files=files)

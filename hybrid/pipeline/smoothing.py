@@ -17,14 +17,13 @@ from graphs.config import GraphConfig, SolverKind
 from graphs.factors import learned_covariance
 from graphs.smoother import InitialState, run_smoother
 from graphs.types import GnssFix, ImuSamples, RelativePoseMeasurement, SmootherResult
-from hybrid.bridge import network_to_measurement
+from hybrid.bridge import network_to_measurement, swap_blocks
 from hybrid.constants import GRAVITY_MPS2
 from hybrid.data.calib import Calibration
 from hybrid.data.config import DataConfig, PoseFrame
 from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import GraphError
 from hybrid.geometry import inverse, se3_log
-from hybrid.metrics import ate, kitti_metrics
 from hybrid.pipeline.inference import compose_open_loop, ground_truth_trajectory
 from hybrid.pipeline.sources import RelativePoses
 from hybrid.trajectory import Trajectory
@@ -46,9 +45,10 @@ class GnssOptions:
 
 @dataclass
 class SmoothingOutput:
-    """Everything a run produces, in the radar frame at the radar stamps."""
+    """Everything a run produces, in the radar frame at the radar stamps (in the ground truth's
+    world where there is one)."""
 
-    ground_truth: Trajectory
+    ground_truth: Trajectory | None  # None without ground-truth poses
     open_loop: Trajectory
     smoothed: Trajectory
     smoothed_result: SmootherResult  # body frame, with marginals [rot, trans]
@@ -142,29 +142,48 @@ def state_stamps(frames) -> np.ndarray:
     return np.unique(np.array([f.t0_us for f in frames] + [f.t1_us for f in frames], dtype=np.int64))
 
 
-def truth_and_open_loop(sequence: BoreasSequence, rel: RelativePoses) -> tuple[Trajectory, Trajectory]:
-    """Ground truth at the states' stamps, and the relative poses composed from its first pose
-    (the open-loop trajectory): what every evaluation compares, with or without smoothing."""
+def truth_and_open_loop(sequence: BoreasSequence, rel: RelativePoses, T_w_b0: np.ndarray | None = None
+                        ) -> tuple[Trajectory | None, Trajectory]:
+    """Ground truth at the states' stamps (None without ``applanix/radar_poses.csv``), and the
+    relative poses composed from ``T_w_b0`` (default identity; the open-loop trajectory, radar
+    frame) moved rigidly into the ground truth's world when there is one (evaluation only)."""
+    T_b_r = sequence.calib.T_applanix_radar
+    T_w_b0 = np.eye(4) if T_w_b0 is None else T_w_b0
+    open_loop = compose_open_loop(rel.frames, rel.pose, T_w_0=T_w_b0 @ T_b_r)
+    if not sequence.has_poses("radar"):
+        return None, open_loop
     gt = ground_truth_trajectory(sequence, state_stamps(rel.frames), "radar")
-    return gt, compose_open_loop(rel.frames, rel.pose, T_w_0=gt.T_world_sensor[0])
+    A = gt.T_world_sensor[0] @ inverse(T_b_r) @ inverse(T_w_b0)
+    return gt, Trajectory(t_us=open_loop.t_us, T_world_sensor=A @ open_loop.T_world_sensor)
 
 
 def smooth(sequence: BoreasSequence, rel: RelativePoses, data_cfg: DataConfig,
            graph_cfg: GraphConfig, mode: str = "batch", gnss: GnssOptions | None = None,
-           use_imu: bool = True) -> SmoothingOutput:
-    """Open-loop composition and factor-graph smoothing of one sequence's relative poses."""
+           use_imu: bool = True, initial: str | None = None) -> SmoothingOutput:
+    """Open-loop composition and factor-graph smoothing of one sequence's relative poses (the
+    classical baselines and the perturbed-ground-truth source; networks go through
+    :mod:`hybrid.pipeline.replay`, which smooths its measurements the same way).
+
+    The first pose is ``initial`` (:func:`hybrid.pipeline.initial_pose.initial_pose`; identity
+    by default, the first GNSS fix with GNSS). Where ground truth exists, the result is moved
+    rigidly into its world for evaluation (a GNSS run is in ENU already).
+    """
+    from hybrid.pipeline.initial_pose import gnss_start_graph, initial_pose
+
     frames = rel.frames
-    gt, open_loop = truth_and_open_loop(sequence, rel)
-    stamps = gt.t_us
+    stamps = state_stamps(frames)
     T_b_r = sequence.calib.T_applanix_radar
-    T_w_b0 = gt.T_world_sensor[0] @ inverse(T_b_r)
     meas = body_measurements(rel, sequence, data_cfg)
-    init = initial_state(int(stamps[0]), T_w_b0, meas[0], graph_cfg)
     imu, gravity = imu_samples(sequence) if use_imu else (None, GRAVITY_MPS2)
     fixes = gnss_fixes(sequence, gnss) if gnss is not None else []
     # Fixes before the first / after the last radar state have no state interval to attach to.
     fixes = [f for f in fixes if stamps[0] <= f.t_us <= stamps[-1]]
     cfg = _graph_config(graph_cfg, sequence, mode, gnss)
+    start = initial or ("gnss" if fixes else None)
+    T_w_b0 = initial_pose(start, fixes, cfg.gnss_lever_arm_m)
+    if fixes and start == "gnss":
+        cfg = gnss_start_graph(cfg, fixes)
+    init = initial_state(int(stamps[0]), T_w_b0, meas[0], cfg)
     n_gaps = len(stamps) - 1 - len(frames)
     if n_gaps:
         log.warning("%s: %d radar interval(s) without a network relative pose: propagated with "
@@ -175,9 +194,19 @@ def smooth(sequence: BoreasSequence, rel: RelativePoses, data_cfg: DataConfig,
     except ValueError as err:
         raise GraphError(f"{sequence.name}: smoothing failed: {err}") from err
     graph_seconds = time.perf_counter() - t_start
+    gt, open_loop = truth_and_open_loop(sequence, rel, T_w_b0)
+    if gt is not None and not fixes:
+        result = move_result(result, gt.T_world_sensor[0] @ inverse(T_b_r) @ inverse(T_w_b0))
     smoothed = Trajectory(t_us=result.t_us, T_world_sensor=result.T_w_b @ T_b_r)
     return SmoothingOutput(ground_truth=gt, open_loop=open_loop, smoothed=smoothed,
                            smoothed_result=result, graph_seconds=graph_seconds, gnss_fixes=fixes)
+
+
+def move_result(result: SmootherResult, A: np.ndarray) -> SmootherResult:
+    """The states seen from another world frame: ``T_w'_b = A T_w_b``, ``v_w' = R_A v_w``; the
+    marginals are body-frame (right perturbation) and stay as they are."""
+    return SmootherResult(result.t_us, A @ result.T_w_b, result.vel_w @ A[:3, :3].T, result.bias,
+                          result.cov_rot_trans)
 
 
 def pose_errors(result: SmootherResult, gt_body: np.ndarray, skip_first: int = 1
@@ -207,9 +236,7 @@ def _frame_errors(rel: RelativePoses, graph_cfg: GraphConfig) -> tuple[np.ndarra
     target = np.stack([f.target for f in rel.frames])
     err = np.asarray(rel.pose, dtype=float) - target
     err[:, 3:] = (err[:, 3:] + np.pi) % (2 * np.pi) - np.pi
-    order = np.r_[3, 4, 5, 0, 1, 2]  # network [t, r] <-> graph [rot, trans]
-    back = np.argsort(order)
-    covs = np.array([learned_covariance(cov[np.ix_(order, order)], graph_cfg)[np.ix_(back, back)]
+    covs = np.array([swap_blocks(learned_covariance(swap_blocks(cov), graph_cfg))
                      for cov in np.asarray(rel.cov, dtype=float)])
     return err, covs
 
@@ -233,7 +260,7 @@ def relative_pose_consistency(rel: RelativePoses, graph_cfg: GraphConfig) -> dic
     err, covs = _frame_errors(rel, graph_cfg)
     nees_vals, z = [], []
     for e, used in zip(err, covs):
-        if not np.all(np.isfinite(used)):
+        if not (np.all(np.isfinite(used)) and np.all(np.isfinite(e))):  # no target: no error
             continue
         try:
             nees_vals.append(float(e @ np.linalg.solve(used, e)))
@@ -301,16 +328,3 @@ def fit_correlated_errors(acf: np.ndarray, dt_s: float) -> tuple[float, float]:
     cost = np.sum((model - acf[ok][None, None, :]) ** 2, axis=2)
     i, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
     return float(c[i, 0, 0]), float(tau[0, j, 0])
-
-
-def trajectory_metrics(gt: Trajectory, est: Trajectory) -> dict:
-    """KITTI (3-D; when the sequence is >= 100 m) and ATE of one trajectory."""
-    out: dict = {}
-    if gt.path_length_m() >= 100.0:
-        out.update(kitti_metrics(gt, est, dim=3).to_dict())
-    else:
-        out.update(t_err_pct=None, r_err_deg_per_m=None, r_err_deg_per_100m=None, per_length=[])
-    a = ate(gt, est)
-    out["ate_m"] = a.rmse_m
-    out["ate_anchored_m"] = a.rmse_anchored_m
-    return out

@@ -26,13 +26,14 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, Subset
 
 from hybrid.config import Config, config_to_dict
+from hybrid.configio import to_yaml
 from hybrid.data.dataset import FrameWindowDataset, collate
 from hybrid.data.fileio import write_text_atomic
 from hybrid.data.sequence import BoreasSequence, find_sequences
 from hybrid.errors import CheckpointError, DataError
-from hybrid.metrics import kitti_metrics
-from hybrid.pipeline.inference import compose_open_loop, ground_truth_trajectory, predict_sequence
-from hybrid.train.checkpoint import load_checkpoint, load_model_state, save_checkpoint
+from hybrid.metrics import HEADLINE, evaluate_trajectory
+from hybrid.pipeline.inference import compose_open_loop, predict_sequence
+from hybrid.checkpoint import load_checkpoint, load_model_state, save_checkpoint
 from hybrid.train.config import split_init_entry
 from hybrid.train.distributed import DistContext, pick_device
 from network.losses import format_loss_weights, loss_weights, raci_loss
@@ -135,21 +136,23 @@ def _radar_aux_target(cfg: Config, target: torch.Tensor) -> torch.Tensor | None:
 
 def validate(model: RaciNet, cfg: Config, sequences: list[Path], device: torch.device
              ) -> dict[str, Any]:
-    """KITTI metric (3-D) of the open-loop trajectory on each validation sequence, and the mean
-    per-frame translation / rotation RMSE (defined even for sequences shorter than 100 m)."""
+    """KITTI drift of the open-loop trajectory on each validation sequence, under the Boreas
+    protocol ``hybrid.metrics.HEADLINE`` (``run-sequence``'s and ``hybrid metrics``' definition),
+    and the mean per-frame translation / rotation RMSE (defined even for sequences shorter than
+    100 m)."""
     per_seq = []
     for path in sequences:
         pred = predict_sequence(model, path, cfg.data, device, chunk=cfg.train.val_chunk)
         traj = compose_open_loop(pred.frames, pred.pose)
-        gt = ground_truth_trajectory(BoreasSequence(path, cfg.data), traj.t_us,
-                                     cfg.data.pose_frame.value)
         targets = np.stack([f.target for f in pred.frames])
         t_rmse = float(np.sqrt(np.mean(np.sum((pred.pose[:, :3] - targets[:, :3]) ** 2, axis=1))))
         r_rmse = float(np.degrees(np.sqrt(np.mean(np.sum((pred.pose[:, 3:] - targets[:, 3:]) ** 2,
                                                          axis=1)))))
         entry = {"sequence": path.name, "frame_t_rmse_m": t_rmse, "frame_r_rmse_deg": r_rmse}
-        if gt.path_length_m() > 100.0:  # the KITTI metric needs segments of >= 100 m
-            res = kitti_metrics(gt, traj, dim=3)
+        res = evaluate_trajectory("open_loop", traj, path,
+                                  BoreasSequence(path, cfg.data).calib.T_applanix_radar,
+                                  frame=cfg.data.pose_frame.value).kitti(HEADLINE)
+        if res is not None:  # None: no ground truth, or not longer than 100 m
             entry.update(t_err_pct=res.t_err_pct, r_err_deg_per_100m=res.r_err_deg_per_100m)
         per_seq.append(entry)
     out: dict[str, Any] = {"sequences": per_seq}
@@ -198,6 +201,7 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
     targets, imu_samples = training_statistics(ds)
     weights = loss_weights(torch.from_numpy(targets), tc.loss_lambda).float()
     if ctx.is_main:
+        write_text_atomic(out_dir / "config.yaml", to_yaml(cfg))  # the effective config
         log.info("loss weights (w_i = 1/(|mean_i| + %.2f std_i)):\n%s", tc.loss_lambda,
                  format_loss_weights(weights))
 

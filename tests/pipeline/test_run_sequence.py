@@ -14,11 +14,11 @@ from hybrid.cli import main
 from hybrid.data.frames import build_frames
 from hybrid.data.sequence import BoreasSequence
 from hybrid.pipeline.evaluate import evaluate
-from hybrid.pipeline.smoothing import (GnssOptions, pose_nees, relative_pose_consistency, smooth,
-                                       trajectory_metrics)
+from hybrid.metrics import evaluate_trajectory
+from hybrid.pipeline.smoothing import GnssOptions, pose_nees, relative_pose_consistency, smooth
 from hybrid.pipeline.sources import perturbed_ground_truth
 from hybrid.geometry import inverse, make_pose
-from hybrid.trajectory import read_boreas_odometry, read_tum
+from hybrid.trajectory import read_boreas_odometry, read_frame, read_tum
 from tiny import tiny_config
 
 
@@ -32,16 +32,25 @@ def test_run_sequence_cli_smoke(tiny_dataset, tiny_checkpoint, tmp_path, capsys)
     metrics = json.loads((out / "metrics.json").read_text())
     assert printed == metrics
     for name in ("open_loop", "smoothed", "smoothed_gnss"):
-        for key in ("t_err_pct", "r_err_deg_per_100m", "ate_m", "per_length"):
+        for key in ("kitti_2d", "kitti_3d", "t_err_pct", "r_err_deg_per_100m", "ate_m", "per_length"):
             assert key in metrics[name]
         assert np.isfinite(metrics[name]["ate_m"])
     assert np.isfinite(metrics["smoothed"]["nees"])
     # the open-loop row carries the per-frame NEES of the network's own covariances
     assert metrics["open_loop"]["nees"] > 0 and 0 <= metrics["open_loop"]["cov_1sigma"] <= 1
     n_states = metrics["frames"] + 1
+    traj = out / "trajectories"
     for name in ("open_loop", "smoothed", "smoothed_gnss"):
-        assert len(read_boreas_odometry(out / "trajectories" / f"{name}.txt")) == n_states
-        assert len(read_tum(out / "trajectories" / f"{name}.tum")) == n_states
+        assert len(read_boreas_odometry(traj / f"{name}_radar.txt")) == n_states
+        assert len(read_tum(traj / f"{name}_radar.tum")) == n_states
+        # the ground truth beside every prediction: same stamps, same frame
+        for sub, frame in (("", "radar"), ("kitti_2d/", "radar"), ("kitti_3d/", "applanix")):
+            pred, gt = read_tum(traj / f"{sub}{name}_{frame}.tum"), read_tum(traj / f"{sub}gt/{name}_{frame}.tum")
+            assert np.array_equal(pred.t_us, gt.t_us)
+            assert read_frame(traj / f"{sub}{name}_{frame}.tum") == read_frame(traj / f"{sub}gt/{name}_{frame}.tum") == frame
+        for key, n_gt in (("kitti_2d", n_states), ("kitti_3d", None)):
+            assert metrics[name][key]["t_err_pct"] is None  # a 40 m drive has no 100 m segment
+            assert n_gt is None or metrics[name][key]["n_poses"] == n_gt
     cov_lines = (out / "trajectories" / "smoothed_cov.csv").read_text().splitlines()
     assert cov_lines[0].startswith("t_us,c_rot_x_rot_x") and len(cov_lines) == n_states + 1
     for png in ("trajectories", "segment_errors", "attention_masks", "covariance_ellipses"):
@@ -82,8 +91,9 @@ def test_perturbed_ground_truth_smoothing_beats_open_loop(long_tiny_sequence):
         rel = perturbed_ground_truth(frames, sig, seed=seed)
         out = smooth(seq, rel, cfg.data, GraphConfig(), "batch")
         gt_body = out.ground_truth.T_world_sensor @ inverse(seq.calib.T_applanix_radar)
-        open_t.append(trajectory_metrics(out.ground_truth, out.open_loop)["t_err_pct"])
-        smooth_t.append(trajectory_metrics(out.ground_truth, out.smoothed)["t_err_pct"])
+        for acc, traj in ((open_t, out.open_loop), (smooth_t, out.smoothed)):
+            res = evaluate_trajectory("x", traj, seq.root, seq.calib.T_applanix_radar)
+            acc.append(res.kitti("2d").t_err_pct)
         nees.append(pose_nees(out.smoothed_result, gt_body))
     assert np.mean(smooth_t) < np.mean(open_t), (open_t, smooth_t)
     assert 0.5 * 6 <= np.mean(nees) <= 2.0 * 6, nees
@@ -342,7 +352,7 @@ def test_evaluate_cache_reuses_network_outputs(tiny_dataset, tiny_checkpoint, tm
     def no_network(*args, **kwargs):
         raise AssertionError("the network ran although its outputs were cached")
 
-    monkeypatch.setattr(ev, "predict_sequence", no_network)
+    monkeypatch.setattr(ev, "replay_sequence", no_network)
     assert evaluate([ckpt], tiny_dataset, tmp_path / "ev2", split="val", use_gnss=False,
                     plots=False, cache_dir=cache) == first
     inflated = evaluate([ckpt], tiny_dataset, tmp_path / "ev3", split="val", use_gnss=False,

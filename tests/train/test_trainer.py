@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from hybrid.errors import CheckpointError, DataError
-from hybrid.train.checkpoint import load_checkpoint, load_model_state, save_checkpoint
+from hybrid.checkpoint import load_checkpoint, load_model_state, save_checkpoint
 from hybrid.train.trainer import train
 from network.raci_net import RaciNet
 from tiny import tiny_config, write_tiny_config
@@ -33,6 +33,10 @@ def test_training_writes_checkpoints_and_history(tiny_checkpoint):
     assert history[0]["val"]["frame_t_rmse_m"] > 0  # validated on the val split
     assert (tiny_checkpoint.parent / "history.json").is_file()
     assert (tiny_checkpoint.parent / "best.pt").is_file()
+    # the effective config beside the checkpoints, loadable again
+    from hybrid.config import load_config
+
+    assert load_config(tiny_checkpoint.parent / "config.yaml") == tiny_config()
     # IMU normalisation from the training data is part of the state_dict
     assert not torch.allclose(ckpt.model_state["imu_encoder.imu_std"], torch.ones(6))
     # ... and so is the pose head's output normalisation (training targets' mean and spread)

@@ -1,0 +1,295 @@
+"""Replay a recorded sequence through the estimation engine (:class:`hybrid.estimator.Estimator`).
+
+``hybrid run-sequence`` and ``hybrid evaluate`` run a network this way, as a live system would
+receive the sensors: every IMU sample, radar scan, camera image (and GNSS fix) of the sequence
+is pushed in time order (ties: IMU, GNSS, radar, camera), so the frame assembly (camera choice,
+gap rules, network-state resets), the network step, the bridge and the graph update are the
+streaming ones. Ground truth is never read here: the first pose is the caller's ``T_w_b0``
+(:func:`hybrid.pipeline.initial_pose.initial_pose`).
+
+The incremental (ISAM2) trajectory is the engine's own; the batch trajectory is the
+Levenberg-Marquardt smoother over the same measurements (:func:`batch_smooth`).
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from graphs.config import GraphConfig, SolverKind
+from graphs.smoother import run_smoother
+from graphs.types import GnssFix, ImuSamples, RelativePoseMeasurement, SmootherResult
+from hybrid.bridge import network_to_measurement
+from hybrid.data.frames import EstimationFrame, build_frames
+from hybrid.data.sequence import BoreasSequence
+from hybrid.errors import ConfigError, DataError, GraphError
+from hybrid.estimator import Estimator, EstimatorOptions, PoseEstimate
+from hybrid.pipeline.initial_pose import gnss_start_graph, initial_pose
+from hybrid.pipeline.smoothing import initial_state, move_result, pose_frame_extrinsic
+from hybrid.trajectory import Trajectory
+
+log = logging.getLogger(__name__)
+
+@dataclass(frozen=True)
+class Replay:
+    """What the engine produced over one sequence.
+
+    Attributes:
+        sequence: the sequence's name.
+        T_w_b0: (4, 4) the body pose given for the first state (defines the world frame ``w``).
+        estimates: one :class:`PoseEstimate` per state, in order (filtered estimates).
+        segments: the engine's ISAM2 results (body frame, marginals ``[rot, trans]``), one per
+            graph segment (more than one only after a radar + IMU outage).
+        measurements: the network's relative poses as body-frame graph measurements.
+        frames: the reader's frames of the same stamps (targets where ground truth exists).
+        pose, cov: (N, 6), (N, 6, 6) the network outputs of those frames (network order).
+        flags: (N, 2) ``[camera_valid, radar_valid]``; masks: ``{name: (N, D)}``.
+        network_seconds, graph_seconds: time in the network steps and the graph updates.
+    """
+
+    sequence: str
+    T_w_b0: np.ndarray
+    estimates: list[PoseEstimate]
+    segments: list[SmootherResult]
+    measurements: list[RelativePoseMeasurement]
+    frames: list[EstimationFrame]
+    pose: np.ndarray
+    cov: np.ndarray
+    flags: np.ndarray
+    masks: dict[str, np.ndarray]
+    network_seconds: float
+    graph_seconds: float
+
+    @property
+    def state_t_us(self) -> np.ndarray:
+        return np.array([e.t_us for e in self.estimates], dtype=np.int64)
+
+    def smoothed(self) -> SmootherResult:
+        """The incremental trajectory: every segment's full-ISAM2 estimate, concatenated."""
+        segs = self.segments
+        return SmootherResult(*(np.concatenate([getattr(r, f) for r in segs])
+                                for f in ("t_us", "T_w_b", "vel_w", "bias", "cov_rot_trans")))
+
+
+def _messages(seq: BoreasSequence, use_camera: bool, fixes: list[GnssFix]
+              ) -> list[tuple[int, int, int]]:
+    """(t_us, kind, index) of every message in time order; kinds 0 IMU, 1 GNSS, 2 radar, 3 camera."""
+    parts = [np.stack([seq.imu_body().t_us, np.zeros(len(seq.imu_body()), np.int64),
+                       np.arange(len(seq.imu_body()))], axis=1)]
+    if fixes:
+        parts.append(np.array([[f.t_us, 1, k] for k, f in enumerate(fixes)], np.int64))
+    r = seq.radar_stamps_us
+    parts.append(np.stack([r, np.full(len(r), 2), np.arange(len(r))], axis=1))
+    if use_camera:
+        c = seq.camera_stamps_us
+        parts.append(np.stack([c, np.full(len(c), 3), np.arange(len(c))], axis=1))
+    msgs = np.concatenate(parts).astype(np.int64)
+    order = np.lexsort((msgs[:, 2], msgs[:, 1], msgs[:, 0]))
+    return [tuple(int(v) for v in m) for m in msgs[order]]
+
+
+def replay_sequence(seq: BoreasSequence, model, cfg, T_w_b0: np.ndarray,
+                    gnss_fixes: list[GnssFix] = (), graph_cfg: GraphConfig | None = None,
+                    device="cpu", progress: bool = False) -> Replay:
+    """Push every message of ``seq`` into an :class:`Estimator` running ``model``.
+
+    Args:
+        seq: the recording (ground truth not needed).
+        model, cfg: the network and its :class:`hybrid.config.Config`.
+        T_w_b0: (4, 4) body pose of the first state.
+        gnss_fixes: fixes to attach (empty: no GNSS).
+        graph_cfg: graph settings (default ``cfg.graph``; the solver is always ISAM2 here).
+    Raises:
+        DataError: no frame could be estimated; GraphError: the graph failed.
+    """
+    imu = seq.imu_body()
+    if graph_cfg is not None:
+        cfg = dataclasses.replace(cfg, graph=graph_cfg)
+    opts = EstimatorOptions(use_gnss=bool(gnss_fixes), imu_gravity_included=imu.gravity_included,
+                            gnss_lever_arm_m=tuple(cfg.graph.gnss_lever_arm_m))
+    est = Estimator(None, seq.calib, T_w_b0, model=model, config=cfg, device=device, options=opts)
+    uses_camera = bool(getattr(model.cfg, "use_camera", True))
+    msgs = _messages(seq, uses_camera, list(gnss_fixes))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=max(len(seq.radar_stamps_us) - 1, 0), desc=f"engine {seq.name}", unit="frame")
+    out: list[PoseEstimate] = []
+    for t_us, kind, k in msgs:
+        if kind == 0:
+            got = est.push_imu(t_us, imu.omega[k], imu.acc[k])
+        elif kind == 1:
+            f = gnss_fixes[k]
+            got = est.push_gnss(t_us, f.pos_enu, f.sigma_m)
+        elif kind == 2:
+            try:
+                scan = seq.load_radar(k)
+            except DataError as err:  # an unreadable scan is a dropped scan
+                log.warning("%s: radar scan %d unusable, skipped: %s", seq.name, k, err)
+                continue
+            got = est.push_radar(t_us, scan)
+        else:
+            try:
+                rgb = seq.load_camera(k)
+            except DataError as err:
+                log.warning("%s: camera image %d unusable, skipped: %s", seq.name, k, err)
+                continue
+            got = est.push_camera(t_us, rgb)
+        out += got
+        if bar is not None:
+            bar.update(sum(e.used_radar for e in got))
+    out += est.flush()
+    if bar is not None:
+        bar.close()
+    net = [e for e in out if e.used_radar]
+    if not net:
+        raise DataError(f"{seq.root}: no estimation frame (need >= 2 radar scans with IMU)")
+    by_stamps = {(f.t0_us, f.t1_us): f for f in build_frames(seq, cfg.data)}
+    frames = []
+    # The frame of each network estimate starts at the previous state's stamp.
+    stamps = [e.t_us for e in out]
+    for n, e in enumerate(out):
+        if not e.used_radar:
+            continue
+        t0, t1 = stamps[n - 1], e.t_us
+        f = by_stamps.get((t0, t1))
+        if f is None:
+            raise DataError(f"{seq.name}: the engine's frame [{t0}, {t1}] us is not a reader frame "
+                            "(the assembly rules disagree)")
+        frames.append(f)
+    T_b_pose = pose_frame_extrinsic(seq.calib, cfg.data)
+    pose = np.stack([e.rel_pose_radar for e in net])
+    cov = np.stack([e.rel_cov_t_rpy_radar for e in net])
+    meas = [network_to_measurement(p, c, T_b_pose, f.t0_us, f.t1_us) for p, c, f in zip(pose, cov, frames)]
+    flags = np.array([[e.used_camera, True] for e in net], dtype=np.float32)
+    names = net[0].rel_masks.keys() if net[0].rel_masks else ()
+    masks = {k: np.stack([e.rel_masks[k] for e in net]) for k in names}
+    return Replay(sequence=seq.name, T_w_b0=np.asarray(T_w_b0, float), estimates=out,
+                  segments=est.segments(), measurements=meas, frames=frames, pose=pose, cov=cov,
+                  flags=flags, masks=masks, network_seconds=float(sum(e.network_s for e in out)),
+                  graph_seconds=float(sum(e.graph_s for e in out)))
+
+
+def batch_smooth(replay: Replay, imu: ImuSamples | None, fixes: list[GnssFix], graph_cfg: GraphConfig,
+                 gravity_mps2: float) -> tuple[SmootherResult, float]:
+    """Levenberg-Marquardt over the replay's measurements (+ IMU, GNSS) from the same first state
+    as the engine's; returns the result and the seconds it took."""
+    stamps = replay.state_t_us
+    init = initial_state(int(stamps[0]), replay.T_w_b0, replay.measurements[0], graph_cfg)
+    cfg = dataclasses.replace(graph_cfg, solver=SolverKind.BATCH)
+    fixes = [f for f in fixes if stamps[0] <= f.t_us <= stamps[-1]]
+    t0 = time.perf_counter()
+    try:
+        res = run_smoother(stamps, replay.measurements, imu, fixes, init, cfg, gravity_mps2)
+    except ValueError as err:
+        raise GraphError(f"{replay.sequence}: batch smoothing failed: {err}") from err
+    return res, time.perf_counter() - t0
+
+
+@dataclass(frozen=True)
+class RunEstimate:
+    """One smoothed trajectory of a sequence.
+
+    Attributes:
+        result: the smoother's states (body frame ``b``, world ``w``, marginals ``[rot, trans]``).
+        trajectory: the same poses in the radar frame, ``T_w_radar`` at the radar stamps.
+        T_w_b0: (4, 4) the first state's given pose; gnss_fixes: the fixes attached.
+        graph_seconds: time spent in the graph.
+    """
+
+    result: SmootherResult
+    trajectory: Trajectory
+    T_w_b0: np.ndarray
+    gnss_fixes: list[GnssFix]
+    graph_seconds: float
+
+
+@dataclass(frozen=True)
+class SequenceEstimate:
+    """The engine's output for one sequence: the network replay, its open loop (radar frame,
+    composed from ``replay.T_w_b0``) and the smoothed runs (``smoothed``, ``smoothed_gnss``)."""
+
+    replay: Replay
+    open_loop: Trajectory
+    runs: dict[str, RunEstimate]
+
+
+def _gnss_lever_arm(seq: BoreasSequence, cfg: GraphConfig) -> GraphConfig:
+    """A simulated sequence records its antenna lever arm; real files state it in calib docs."""
+    arm = (seq.metadata.get("gnss", {}) or {}).get("lever_arm_b_m")
+    if arm is None or seq.gnss() is None:
+        return cfg
+    return dataclasses.replace(cfg, gnss_lever_arm_m=tuple(float(a) for a in arm))
+
+
+def estimate_sequence(seq: BoreasSequence, model, cfg, mode: str = "batch", use_gnss: bool = False,
+                      initial: str | None = None, device="cpu", progress: bool = False,
+                      gnss_options=None) -> SequenceEstimate:
+    """Replay ``seq`` through the engine and smooth it (``mode`` batch: LM over the replay's
+    measurements; incremental: the engine's own ISAM2), without and (``use_gnss``) with GNSS.
+
+    The first pose is ``initial`` (:func:`hybrid.pipeline.initial_pose.initial_pose`; default identity, and the first GNSS
+    fix with its track heading for the GNSS run, whose world is ENU).
+    """
+    from hybrid.constants import GRAVITY_MPS2
+    from hybrid.pipeline.inference import compose_open_loop
+    from hybrid.pipeline.smoothing import GnssOptions, gnss_fixes
+
+    if mode not in ("batch", "incremental"):
+        raise ConfigError(f"mode {mode!r}: expected 'batch' or 'incremental'")
+    graph = _gnss_lever_arm(seq, cfg.graph)
+    imu = seq.imu_body()
+    gravity = GRAVITY_MPS2 if imu.gravity_included else 0.0
+    samples = ImuSamples(imu.t_us, imu.acc, imu.omega)
+    T_b_r = seq.calib.T_applanix_radar
+    fixes: list[GnssFix] = []
+    if use_gnss:
+        if seq.gnss() is None and not seq.has_poses("radar"):
+            log.warning("%s: no applanix/gnss.csv and no ground truth to derive fixes from: no "
+                        "GNSS run", seq.name)
+        else:
+            fixes = gnss_fixes(seq, gnss_options or GnssOptions())
+    replay = replay_sequence(seq, model, cfg, initial_pose(initial), graph_cfg=graph,
+                             device=device, progress=progress)
+    runs: dict[str, RunEstimate] = {}
+    plans = [("smoothed", replay.T_w_b0, [], graph)]
+    if fixes:
+        start = initial or "gnss"
+        plans.append(("smoothed_gnss", initial_pose(start, fixes, graph.gnss_lever_arm_m), fixes,
+                      gnss_start_graph(graph, fixes) if start == "gnss" else graph))
+    for name, T_w_b0, fx, g in plans:
+        if mode == "batch":
+            res, secs = batch_smooth(dataclasses.replace(replay, T_w_b0=T_w_b0), samples, fx, g,
+                                     gravity)
+        elif name == "smoothed":
+            res, secs = replay.smoothed(), replay.graph_seconds
+        else:
+            gr = replay_sequence(seq, model, cfg, T_w_b0, gnss_fixes=fx, graph_cfg=g,
+                                 device=device, progress=progress)
+            res, secs = gr.smoothed(), gr.graph_seconds
+        traj = Trajectory(t_us=res.t_us, T_world_sensor=res.T_w_b @ T_b_r)
+        runs[name] = RunEstimate(res, traj, T_w_b0, fx, secs)
+    open_loop = compose_open_loop(replay.frames, replay.pose, T_w_0=replay.T_w_b0 @ T_b_r)
+    return SequenceEstimate(replay, open_loop, runs)
+
+
+def anchor_to_ground_truth(est: SequenceEstimate, T_gt_b0: np.ndarray) -> SequenceEstimate:
+    """For evaluation only: the open loop and the runs without GNSS moved rigidly into the
+    ground truth's world, ``A = T_gt_b0 inv(T_w_b0)`` (their first given pose onto the true one);
+    a GNSS run is already in ENU and stays."""
+    A = T_gt_b0 @ np.linalg.inv(est.replay.T_w_b0)
+    runs = {}
+    for name, r in est.runs.items():
+        if r.gnss_fixes:
+            runs[name] = r
+            continue
+        B = T_gt_b0 @ np.linalg.inv(r.T_w_b0)
+        runs[name] = dataclasses.replace(
+            r, result=move_result(r.result, B),
+            trajectory=Trajectory(t_us=r.trajectory.t_us, T_world_sensor=B @ r.trajectory.T_world_sensor))
+    ol = Trajectory(t_us=est.open_loop.t_us, T_world_sensor=A @ est.open_loop.T_world_sensor)
+    return SequenceEstimate(est.replay, ol, runs)
