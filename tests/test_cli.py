@@ -38,14 +38,22 @@ def test_console_script_entry_point():
 def test_metrics_on_real_boreas_demo(boreas_demo, capsys):
     pred = boreas_demo / "pred" / "3d" / "boreas-2021-08-05-13-34.txt"
     seq = boreas_demo / "gt" / "boreas-2021-08-05-13-34"
-    assert main(["metrics", str(pred), str(seq), "--json"]) == 0
+    assert main(["metrics", str(pred), str(seq), "--json", "--dim", "3"]) == 0
     res = json.loads(capsys.readouterr().out)
-    assert set(res) == {"t_err_pct", "r_err_deg_per_m", "r_err_deg_per_100m", "per_length"}
+    assert set(res) == {"protocol", "frame", "n_poses", "t_err_pct", "r_err_deg_per_m",
+                        "r_err_deg_per_100m", "n_segments", "per_length"}
+    assert (res["protocol"], res["frame"], res["n_segments"]) == ("3d", "applanix", 8092)
     assert abs(res["t_err_pct"] - 1.1094) < 5e-4
     assert abs(res["r_err_deg_per_m"] - 0.00442) < 2e-5
     assert [r["length_m"] for r in res["per_length"]] == [100, 200, 300, 400, 500, 600, 700, 800]
-    assert main(["metrics", str(pred), str(seq)]) == 0
+    assert main(["metrics", str(pred), str(seq), "--protocol", "3d"]) == 0
     assert "mean" in capsys.readouterr().out
+    assert main(["metrics", str(pred), str(seq), "--frame", "applanix"]) == 0
+    capsys.readouterr()
+    # the devkit's file declares no frame: without --protocol or --frame, one line and exit 2
+    assert main(["metrics", str(pred), str(seq)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "declares no frame" in err
 
 
 @pytest.mark.parametrize("argv, needle", [

@@ -15,6 +15,7 @@ from hybrid.geometry import boreas_rotation, compose_relative, inverse, make_pos
 from hybrid.data.poses import read_pose_csv
 from hybrid.geometry import boreas_angles
 from hybrid.metrics import (ate, consistency, evaluate_prediction_file, evaluate_trajectory, flatten_2d,
+                            in_protocol_frame,
                             has_kitti_segments, kitti_metrics, load_ground_truth, nees, rpe, segment_errors, umeyama_se3)
 from hybrid.trajectory import Trajectory, read_frame, read_tum, write_boreas_odometry
 
@@ -369,3 +370,17 @@ def test_consistency_known_answer() -> None:
     res = consistency(e, C)
     assert res["nees"] == pytest.approx(np.mean([0.25 + 9.0, 2.25 + 0.01]))
     assert res["cov_1sigma"] == 0.5 and res["cov_2sigma"] == 0.75
+
+
+def test_in_protocol_frame_both_ways_and_refusals() -> None:
+    radar = _wiggly(50)
+    T_applanix_radar = make_pose(rot_x(np.pi) @ rot_z(0.4), [0.1, -0.2, 0.5])
+    applanix = in_protocol_frame(radar, "radar", "3d", T_applanix_radar)
+    np.testing.assert_allclose(applanix.T_world_sensor @ T_applanix_radar, radar.T_world_sensor, atol=1e-12)
+    back = in_protocol_frame(applanix, "applanix", "2d", T_applanix_radar)
+    np.testing.assert_allclose(back.T_world_sensor, radar.T_world_sensor, atol=1e-12)
+    assert in_protocol_frame(radar, "radar", "2d") is radar
+    with pytest.raises(DataError, match="a lidar-frame trajectory cannot be evaluated under protocol 3d"):
+        in_protocol_frame(radar, "lidar", "3d", T_applanix_radar)
+    with pytest.raises(DataError, match="a radar-frame trajectory cannot be evaluated under protocol 3d"):
+        in_protocol_frame(radar, "radar", "3d")  # no extrinsic to convert with
