@@ -66,7 +66,7 @@ def pose_frame_extrinsic(calib: Calibration, data_cfg: DataConfig) -> np.ndarray
 # graph.learned_cov_scale) leave the first velocity and accelerometer bias so weakly tied that
 # QR elimination calls them indeterminate (the tiny test drives with covariances x100 already
 # at 2 m/s). Embedded default drive, smoothed t_err: 3.2 % with this cap, 5.0 % uncapped, 23.0 %
-# with the old fixed 0.1 m/s prior.
+# with a fixed 0.1 m/s prior.
 MAX_INITIAL_VEL_SIGMA_MPS = 1.0
 
 

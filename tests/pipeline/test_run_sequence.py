@@ -270,7 +270,16 @@ def test_evaluate_tables(tiny_dataset, tiny_checkpoint, tmp_path):
     net_plots = tmp_path / "ev" / "plots" / tiny_checkpoint.parent.name
     assert (net_plots / f"{seq_name}_masks.png").is_file()
     assert (net_plots / f"{seq_name}_trajectories.png").is_file()
+    # every model's trajectories, with the ground truth beside each (same stamps and frame)
+    for model, names in ((tiny_checkpoint.parent.name, ("open_loop", "smoothed", "smoothed_gnss")),
+                         ("radar-icp", ("open_loop", "smoothed")), ("imu", ("open_loop",))):
+        folder = tmp_path / "ev" / "trajectories" / model / seq_name
+        for name in names:
+            for sub, frame in (("", "radar"), ("kitti_2d/", "radar"), ("kitti_3d/", "applanix")):
+                pred = read_tum(folder / f"{sub}{name}_{frame}.tum")
+                assert np.array_equal(pred.t_us, read_tum(folder / f"{sub}gt/{name}_{frame}.tum").t_us)
     icp = res["radar-icp"]["aggregate"]["smoothed"]
+    assert set(icp["kitti_3d"]) == {"t_err_pct", "r_err_deg_per_100m"}
     assert icp["ate_m"] is not None and icp["ate_m"] < 5.0
     # per-frame NEES of the ICP's fixed covariances (0.3 m, 0.5 deg: loose for clear weather)
     icp_frames = res["radar-icp"]["aggregate"]["open_loop"]
@@ -406,3 +415,31 @@ def test_relative_pose_cache_round_trip_and_keys(tiny_dataset, tmp_path):
     path.write_bytes(b"not a zip")
     rel2, why = load_relative_poses(path, frames, src)
     assert rel2 is None and why.startswith("unreadable")
+
+
+def test_hybrid_metrics_on_run_sequence_files_prints_metrics_json(long_tiny_sequence, tiny_checkpoint,
+                                                                  tmp_path, capsys):
+    """The acceptance: each protocol's number in metrics.json is what `hybrid metrics` prints on
+    the trajectory files run-sequence wrote (130 m: 100 m segments exist)."""
+    out = tmp_path / "run"
+    assert main(["run-sequence", str(long_tiny_sequence), "--checkpoint", str(tiny_checkpoint),
+                 "--out", str(out)]) == 0
+    capsys.readouterr()
+    metrics = json.loads((out / "metrics.json").read_text())
+    traj = out / "trajectories"
+    for name in ("open_loop", "smoothed"):
+        for key, path in (("kitti_2d", traj / f"kitti_2d/{name}_radar.txt"),
+                          ("kitti_2d", traj / f"{name}_radar.tum"),
+                          ("kitti_3d", traj / f"kitti_3d/{name}_applanix.txt")):
+            expected = metrics[name][key]
+            assert expected["t_err_pct"] is not None and expected["n_segments"] > 0
+            assert main(["metrics", str(path), str(long_tiny_sequence), "--json"]) == 0
+            printed = json.loads(capsys.readouterr().out)
+            assert printed["protocol"] == key[-2:] and printed["n_segments"] == expected["n_segments"]
+            for k in ("t_err_pct", "r_err_deg_per_m"):
+                assert printed[k] == pytest.approx(expected[k], rel=1e-9), (name, path, k)
+        assert metrics[name]["t_err_pct"] == metrics[name]["kitti_2d"]["t_err_pct"]
+    # the 3d file is refused under the 2d protocol, with one line
+    assert main(["metrics", str(traj / "kitti_3d/smoothed_applanix.txt"), str(long_tiny_sequence),
+                 "--protocol", "2d"]) == 2
+    assert "compares the radar frame" in capsys.readouterr().err
