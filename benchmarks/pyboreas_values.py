@@ -32,7 +32,7 @@ sys.path.insert(0, str(REPO))
 
 from hybrid.data.calib import read_calibration  # noqa: E402
 from hybrid.data.poses import read_pose_csv  # noqa: E402
-from hybrid.geometry import compose_relative, inverse, make_pose, relative, so3_exp  # noqa: E402
+from hybrid.geometry import compose_relative, make_pose, relative, so3_exp  # noqa: E402
 from hybrid.metrics import OdometryResult, evaluate_prediction_file, evaluate_trajectory  # noqa: E402
 from hybrid.trajectory import Trajectory  # noqa: E402
 
