@@ -59,17 +59,16 @@ def _simulate(cfg, length_m: float, out: Path) -> Path:
 
 
 def _offline(seq: BoreasSequence, model, cfg, device: str):
-    """The offline reference of ``run-sequence --mode incremental`` and its start pose."""
+    """The batched reference of ``run-sequence --mode incremental``: predict_sequence +
+    smooth(incremental), in its own world (the identity start), and that start pose."""
     from hybrid.geometry import inverse
     from hybrid.pipeline.inference import predict_sequence
-    from hybrid.pipeline.smoothing import smooth
-    from hybrid.pipeline.sources import RelativePoses
+    from hybrid.pipeline.smoothing import move_result, smooth
 
     pred = predict_sequence(model, seq, cfg.data, device, chunk=cfg.train.val_chunk)
-    rel = RelativePoses(frames=pred.frames, pose=pred.pose, cov=pred.cov, masks=pred.masks,
-                        flags=pred.flags)
-    ref = smooth(seq, rel, cfg.data, cfg.graph, "incremental")
-    return ref, ref.ground_truth.T_world_sensor[0] @ inverse(seq.calib.T_applanix_radar)
+    ref = smooth(seq, pred, cfg.data, cfg.graph, "incremental")
+    A = ref.ground_truth.T_world_sensor[0] @ inverse(seq.calib.T_applanix_radar)
+    return move_result(ref.smoothed_result, inverse(A)), np.eye(4)
 
 
 def _print_agreement(res, ref) -> None:
@@ -194,7 +193,7 @@ def main() -> None:
           f"buffers at the end: {est.buffer_sizes}")
     print("(timings on a shared machine are indicative only)")
     if ref is not None:
-        _print_agreement(est.result(), ref.smoothed_result)
+        _print_agreement(est.result(), ref)
     if tmp is not None:
         tmp.cleanup()
 

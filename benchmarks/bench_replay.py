@@ -45,7 +45,7 @@ def main() -> None:
         t0 = time.perf_counter()
         pred = predict_sequence(model, seq, cfg.data, "cpu", chunk=args.chunk)
         times[f"batched (chunk {args.chunk})"].append(time.perf_counter() - t0)
-    n = len(rp.frames)
+    n = len(rp.rel.frames)
     print(f"{seq.name}: {n} frames, torch threads {torch.get_num_threads()}")
     best = {k: min(v) for k, v in times.items()}
     for k, v in best.items():
@@ -53,7 +53,7 @@ def main() -> None:
     eng, bat = best.values()
     print(f"  batched / engine speed-up    {eng / bat:7.2f} x   (the engine's time includes "
           f"the graph: {1e3 * rp.graph_seconds / n:.1f} ms/frame)")
-    print(f"  max |pose difference|        {float(np.max(np.abs(pred.pose - rp.pose))):.2e} "
+    print(f"  max |pose difference|        {float(np.max(np.abs(pred.pose - rp.rel.pose))):.2e} "
           "(m, rad)")
 
 

@@ -21,11 +21,11 @@ from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import ConfigError, DataError
 from hybrid.estimator import Estimator, EstimatorOptions
 from hybrid.geometry import inverse, so3_log
+from hybrid.pipeline.evaluate import evaluate
 from hybrid.pipeline.inference import predict_sequence
 from hybrid.pipeline.initial_pose import initial_pose, parse_pose, pose_from_gnss
-from hybrid.pipeline.replay import _messages, estimate_sequence, replay_sequence
+from hybrid.pipeline.replay import _messages, estimate_sequence
 from hybrid.pipeline.smoothing import smooth
-from hybrid.pipeline.sources import RelativePoses
 from hybrid.sim.faults import parse_fault_specs
 from hybrid.sim.writer import simulate_sequence
 from hybrid.trajectory import read_boreas_odometry
@@ -123,7 +123,7 @@ def test_batched_network_path_equals_the_engine_step(fault_seq, loaded, offline)
     model, cfg = loaded
     seq = BoreasSequence(fault_seq, cfg.data)
     pred = predict_sequence(model, seq, cfg.data, "cpu", chunk=8)
-    rp = offline.replay
+    rp = offline.replay.rel
     assert [(f.t0_us, f.t1_us) for f in pred.frames] == [(f.t0_us, f.t1_us) for f in rp.frames]
     np.testing.assert_array_equal(pred.flags, rp.flags)
     np.testing.assert_allclose(pred.pose, rp.pose, atol=1e-5)
@@ -135,8 +135,7 @@ def test_smoothing_the_engine_measurements_gives_the_engine_graph(fault_seq, loa
     network outputs and baselines) is the engine's own ISAM2."""
     model, cfg = loaded
     seq = BoreasSequence(fault_seq, cfg.data)
-    rp = offline.replay
-    rel = RelativePoses(frames=rp.frames, pose=rp.pose, cov=rp.cov, masks={})
+    rel = offline.replay.rel
     again = smooth(seq, rel, cfg.data, cfg.graph, "incremental")
     # smooth() moves its result into the ground truth's world: undo that rigid move
     T_b_r = seq.calib.T_applanix_radar
@@ -161,7 +160,7 @@ def test_estimate_does_not_depend_on_ground_truth(fault_seq, loaded, offline, tm
     a, b = est.runs["smoothed"].result, offline.runs["smoothed"].result
     np.testing.assert_array_equal(a.t_us, b.t_us)
     np.testing.assert_array_equal(a.T_w_b, b.T_w_b)
-    assert all(not f.has_target for f in est.replay.frames)
+    assert all(not f.has_target for f in est.replay.rel.frames)
 
 
 def test_run_sequence_without_ground_truth_writes_trajectories(fault_seq, checkpoint, tmp_path, capsys):
@@ -184,6 +183,24 @@ def test_run_sequence_without_ground_truth_writes_trajectories(fault_seq, checkp
     first = read_boreas_odometry(out / "trajectories" / "smoothed_radar.txt").T_world_sensor[0]
     np.testing.assert_allclose(first, BoreasSequence(bare).calib.T_applanix_radar, atol=1e-3)
     assert (out / "config.yaml").read_text().count("graph:") == 1
+    assert main(["inspect", str(bare)]) == 0
+
+
+def test_evaluate_without_ground_truth_runs(fault_seq, checkpoint, tmp_path):
+    data = tmp_path / "data"
+    bare = data / "bare"
+    shutil.copytree(fault_seq, bare)
+    for name in GT_FILES:
+        (bare / "applanix" / name).unlink(missing_ok=True)
+    # incremental: batch LM marginals over this drive's IMU gap fail in GTSAM (on main too)
+    evaluate([checkpoint, "baseline:radar-icp"], data, tmp_path / "ev", use_gnss=True, plots=True,
+             mode="incremental")
+    results = json.loads((tmp_path / "ev" / "results.json").read_text())
+    rows = [r for model in results.values() for r in model["sequences"]]
+    assert len(rows) == 2 and all(r["ground_truth"] is False for r in rows)
+    assert list((tmp_path / "ev" / "plots").glob("*/bare_trajectories.png"))
+    config = (tmp_path / "ev" / "config.yaml").read_text()
+    assert config.startswith("# graph settings shared by every model, from ")
 
 
 # ------------------------------------------------------------------------------- first pose

@@ -25,7 +25,6 @@ from hybrid.geometry import inverse, so3_log
 from hybrid.pipeline.inference import predict_sequence
 from hybrid.pipeline.initial_pose import gnss_start_graph, initial_pose
 from hybrid.pipeline.smoothing import GnssOptions, move_result, smooth
-from hybrid.pipeline.sources import RelativePoses
 from hybrid.sim.faults import parse_fault_specs
 from hybrid.sim.writer import simulate_sequence
 from network.raci_net import RaciNet
@@ -125,8 +124,7 @@ def offline(seq: BoreasSequence, model, cfg, gnss: GnssOptions | None = None):
     (as evaluate smooths cached network outputs), its states in the estimate's own world (smooth
     moves a run without GNSS into the ground truth's world for evaluation; undone here)."""
     pred = predict_sequence(model, seq, cfg.data, "cpu", chunk=cfg.train.val_chunk)
-    rel = RelativePoses(frames=pred.frames, pose=pred.pose, cov=pred.cov, masks=pred.masks,
-                        flags=pred.flags)
+    rel = pred
     ref = smooth(seq, rel, cfg.data, cfg.graph, "incremental", gnss=gnss)
     if not ref.gnss_fixes:
         A = ref.ground_truth.T_world_sensor[0] @ inverse(seq.calib.T_applanix_radar)

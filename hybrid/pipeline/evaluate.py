@@ -185,9 +185,7 @@ class _Model:
             return _icp_relative_poses(seq, self.cfg)
         # The engine (as run-sequence replays a drive); its ISAM2 trajectory is what
         # smooth(mode="incremental") recomputes from these measurements.
-        rp = replay_sequence(seq, self.model, self.cfg, np.eye(4), device=self.device)
-        return RelativePoses(frames=rp.frames, pose=rp.pose, cov=rp.cov, masks=rp.masks,
-                             flags=rp.flags)
+        return replay_sequence(seq, self.model, self.cfg, np.eye(4), device=self.device).rel
 
 
 def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str = "batch",

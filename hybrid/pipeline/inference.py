@@ -9,9 +9,6 @@ so the state would otherwise bridge an unseen interval). It gives the engine's o
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-from pathlib import Path
-
 import numpy as np
 import torch
 
@@ -21,31 +18,8 @@ from hybrid.data.frames import EstimationFrame
 from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import DataError
 from hybrid.geometry import compose_relative, vec_to_pose
+from hybrid.pipeline.sources import RelativePoses
 from hybrid.trajectory import Trajectory
-
-
-@dataclass(frozen=True)
-class SequencePrediction:
-    """Network outputs for every estimation frame of a sequence (network component order).
-
-    pose ``(N, 6)`` ``[x, y, z, roll, pitch, yaw]`` of ``T_k_k1`` (m, rad) in the target frame;
-    cov ``(N, 6, 6)`` in the same order; masks ``{name: (N, D)}``; flags ``(N, 2)``
-    ``[camera_valid, radar_valid]``.
-    """
-
-    frames: list[EstimationFrame]
-    pose: np.ndarray
-    cov: np.ndarray
-    masks: dict[str, np.ndarray]
-    flags: np.ndarray
-
-    @property
-    def t0_us(self) -> np.ndarray:
-        return np.array([f.t0_us for f in self.frames], dtype=np.int64)
-
-    @property
-    def t1_us(self) -> np.ndarray:
-        return np.array([f.t1_us for f in self.frames], dtype=np.int64)
 
 
 def _to_device(item: dict, device: torch.device) -> dict:
@@ -65,8 +39,9 @@ def _runs(frames: list[EstimationFrame]) -> list[tuple[int, int]]:
 @torch.no_grad()
 def predict_sequence(model: torch.nn.Module, sequence: BoreasSequence | str,
                      data_cfg: DataConfig, device: torch.device | str = "cpu",
-                     chunk: int = 16, progress: bool = False) -> SequencePrediction:
-    """Network relative poses and covariances for every frame of ``sequence``, in order."""
+                     chunk: int = 16, progress: bool = False) -> RelativePoses:
+    """Network relative poses and covariances for every frame of ``sequence``, in order
+    (``flags`` ``[camera_valid, radar_valid]`` and the attention masks filled)."""
     device = torch.device(device)
     ds = FrameWindowDataset([sequence], data_cfg, window=1, stride=1)
     frames = ds.frames[0]
@@ -102,7 +77,7 @@ def predict_sequence(model: torch.nn.Module, sequence: BoreasSequence | str,
             bar.update(n)
     if bar is not None:
         bar.close()
-    return SequencePrediction(
+    return RelativePoses(
         frames=frames,
         pose=np.concatenate(poses),
         cov=np.concatenate(covs),

@@ -23,12 +23,13 @@ from graphs.config import GraphConfig, SolverKind
 from graphs.smoother import run_smoother
 from graphs.types import GnssFix, ImuSamples, RelativePoseMeasurement, SmootherResult
 from hybrid.bridge import network_to_measurement
-from hybrid.data.frames import EstimationFrame, build_frames
+from hybrid.data.frames import build_frames
 from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import ConfigError, DataError, GraphError
 from hybrid.estimator import Estimator, EstimatorOptions, PoseEstimate
 from hybrid.pipeline.initial_pose import gnss_start_graph, initial_pose
 from hybrid.pipeline.smoothing import initial_state, move_result, pose_frame_extrinsic
+from hybrid.pipeline.sources import RelativePoses
 from hybrid.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -44,9 +45,9 @@ class Replay:
         segments: the engine's ISAM2 results (body frame, marginals ``[rot, trans]``), one per
             graph segment (more than one only after a radar + IMU outage).
         measurements: the network's relative poses as body-frame graph measurements.
-        frames: the reader's frames of the same stamps (targets where ground truth exists).
-        pose, cov: (N, 6), (N, 6, 6) the network outputs of those frames (network order).
-        flags: (N, 2) ``[camera_valid, radar_valid]``; masks: ``{name: (N, D)}``.
+        rel: the same network outputs per frame (network order), with the reader's frames of
+            those stamps (targets where ground truth exists), ``[camera_valid, radar_valid]``
+            flags and attention masks.
         network_seconds, graph_seconds: time in the network steps and the graph updates.
     """
 
@@ -55,11 +56,7 @@ class Replay:
     estimates: list[PoseEstimate]
     segments: list[SmootherResult]
     measurements: list[RelativePoseMeasurement]
-    frames: list[EstimationFrame]
-    pose: np.ndarray
-    cov: np.ndarray
-    flags: np.ndarray
-    masks: dict[str, np.ndarray]
+    rel: RelativePoses
     network_seconds: float
     graph_seconds: float
 
@@ -169,8 +166,9 @@ def replay_sequence(seq: BoreasSequence, model, cfg, T_w_b0: np.ndarray,
     names = net[0].rel_masks.keys() if net[0].rel_masks else ()
     masks = {k: np.stack([e.rel_masks[k] for e in net]) for k in names}
     return Replay(sequence=seq.name, T_w_b0=np.asarray(T_w_b0, float), estimates=out,
-                  segments=est.segments(), measurements=meas, frames=frames, pose=pose, cov=cov,
-                  flags=flags, masks=masks, network_seconds=float(sum(e.network_s for e in out)),
+                  segments=est.segments(), measurements=meas,
+                  rel=RelativePoses(frames=frames, pose=pose, cov=cov, masks=masks, flags=flags),
+                  network_seconds=float(sum(e.network_s for e in out)),
                   graph_seconds=float(sum(e.graph_s for e in out)))
 
 
@@ -273,7 +271,7 @@ def estimate_sequence(seq: BoreasSequence, model, cfg, mode: str = "batch", use_
             res, secs = gr.smoothed(), gr.graph_seconds
         traj = Trajectory(t_us=res.t_us, T_world_sensor=res.T_w_b @ T_b_r)
         runs[name] = RunEstimate(res, traj, T_w_b0, fx, secs)
-    open_loop = compose_open_loop(replay.frames, replay.pose, T_w_0=replay.T_w_b0 @ T_b_r)
+    open_loop = compose_open_loop(replay.rel.frames, replay.rel.pose, T_w_0=replay.T_w_b0 @ T_b_r)
     return SequenceEstimate(replay, open_loop, runs)
 
 

@@ -33,7 +33,6 @@ from hybrid.checkpoint import load_model
 from hybrid.pipeline.inference import ground_truth_trajectory, resolve_device
 from hybrid.metrics import evaluate_trajectory
 from hybrid.pipeline.smoothing import pose_nees, relative_pose_consistency
-from hybrid.pipeline.sources import RelativePoses
 from hybrid.report import format_comparison
 
 log = logging.getLogger(__name__)
@@ -97,7 +96,7 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     """Replay one sequence through the engine (network, bridge, graph); smooth; evaluate where
     ground truth exists; write, plot.
 
-    ``initial_pose``: the first body pose (:func:`hybrid.pipeline.replay.initial_pose`:
+    ``initial_pose``: the first body pose (:func:`hybrid.pipeline.initial_pose.initial_pose`:
     ``identity`` by default, ``gnss``, or 12 numbers). Without ground truth the trajectories are
     written in that frame and metrics.json says that no error can be computed.
     """
@@ -118,12 +117,12 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
 
     est = estimate_sequence(seq, model, cfg, mode, use_gnss, initial_pose, dev, progress)
     rp = est.replay
-    n_frames = len(rp.frames)
-    n_cam_missing = int((rp.flags[:, 0] < 0.5).sum())
+    rel = rp.rel
+    n_frames = len(rel.frames)
+    n_cam_missing = int((rel.flags[:, 0] < 0.5).sum())
     if n_cam_missing:
         log.warning("%s: %d of %d frames without a valid camera pair: the network ran with the "
                     "camera flagged missing", seq.name, n_cam_missing, n_frames)
-    rel = RelativePoses(frames=rp.frames, pose=rp.pose, cov=rp.cov, masks=rp.masks, flags=rp.flags)
     T_b_r = seq.calib.T_applanix_radar
     has_gt = seq.has_poses("radar")
     gt = None
@@ -178,10 +177,10 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
         files.append(plots.plot_segment_errors(
             plot_dir / "segment_errors.png",
             {k: metrics[k] for k in ("open_loop", "smoothed", "smoothed_gnss") if k in metrics}))
-    if rp.masks:
-        t0_us = np.array([f.t0_us for f in rp.frames])
-        files.append(plots.plot_masks(plot_dir / "attention_masks.png", rp.masks,
-                                      (t0_us - t0_us[0]) * 1e-6, rp.flags))
+    if rel.masks:
+        t0_us = np.array([f.t0_us for f in rel.frames])
+        files.append(plots.plot_masks(plot_dir / "attention_masks.png", rel.masks,
+                                      (t0_us - t0_us[0]) * 1e-6, rel.flags))
     if gt is not None:
         res = base.result
         files.append(plots.plot_covariance_ellipses(plot_dir / "covariance_ellipses.png", gt,
