@@ -101,11 +101,6 @@ def swap_blocks(cov: np.ndarray) -> np.ndarray:
     return cov[np.ix_(_T_R_TO_ROT_TRANS, _T_R_TO_ROT_TRANS)]
 
 
-def cov_from_log_var(log_var: np.ndarray) -> np.ndarray:
-    """Diagonal (6, 6) covariance from the network's per-component ``log(sigma^2)`` (6,)."""
-    return np.diag(np.exp(_check("log_var", log_var, (6,))))
-
-
 def network_to_measurement(pose_r: np.ndarray, cov_t_rpy_r: np.ndarray, T_b_r: np.ndarray,
                            t0_us: int, t1_us: int, i: Optional[int] = None,
                            j: Optional[int] = None) -> RelativePoseMeasurement:

@@ -11,11 +11,11 @@ from typing import Any
 
 import numpy as np
 
+from hybrid.constants import US_PER_S
 from hybrid.data.config import DataConfig
 from hybrid.data.frames import find_gaps
 from hybrid.data.sequence import BoreasSequence
 
-_US_PER_S = 1e6
 
 
 def _stream(t_us: np.ndarray, max_gap_s: float | None) -> dict[str, Any]:
@@ -25,7 +25,7 @@ def _stream(t_us: np.ndarray, max_gap_s: float | None) -> dict[str, Any]:
                            "t_last_us": int(t_us[-1]) if n else None, "duration_s": 0.0,
                            "rate_hz": None, "gaps": []}
     if n >= 2:
-        duration = (int(t_us[-1]) - int(t_us[0])) / _US_PER_S
+        duration = (int(t_us[-1]) - int(t_us[0])) / US_PER_S
         out["duration_s"] = duration
         out["rate_hz"] = (n - 1) / duration if duration > 0 else None
     if max_gap_s is not None:

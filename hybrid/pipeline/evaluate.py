@@ -29,13 +29,14 @@ from typing import Any
 
 import numpy as np
 
+from hybrid.checkpoint import effective_config, load_model
 from hybrid.config import Config, config_to_dict
 from hybrid.configio import to_yaml
+from hybrid.constants import US_PER_S
 from hybrid.data.sequence import BoreasSequence, find_sequences
 from hybrid.errors import DataError
 from hybrid.geometry import inverse
 from hybrid.metrics import evaluate_trajectory
-from hybrid.checkpoint import effective_config, load_model
 from hybrid.pipeline.inference import ground_truth_trajectory, resolve_device
 from hybrid.pipeline.initial_pose import initial_pose as initial_pose_of
 from hybrid.pipeline.replay import replay_sequence
@@ -225,7 +226,7 @@ def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str =
         plots.plot_trajectories(plot_dir / f"{seq.name}_trajectories.png", shown,
                                 title=f"{model.name}: {seq.name} ({seq.weather})")
         if rel.masks:
-            t_s = (np.array([f.t0_us for f in rel.frames]) - rel.frames[0].t0_us) * 1e-6
+            t_s = (np.array([f.t0_us for f in rel.frames]) - rel.frames[0].t0_us) / US_PER_S
             plots.plot_masks(plot_dir / f"{seq.name}_masks.png", rel.masks, t_s, rel.flags)
     def record(name: str, traj, stats: dict[str, Any]) -> dict[str, Any]:
         res = evaluate_trajectory(name, traj, seq.root, seq.calib.T_applanix_radar,
@@ -250,7 +251,7 @@ def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str =
     if rel.frames:  # how correlated the frame errors are (for graph.learned_error_correlation)
         acf = frame_error_autocorrelation(rel, model.cfg.graph)
         out["open_loop"]["error_acf"] = [None if not np.isfinite(a) else float(a) for a in acf]
-        out["open_loop"]["frame_dt_s"] = float(np.median([(f.t1_us - f.t0_us) * 1e-6 for f in rel.frames]))
+        out["open_loop"]["frame_dt_s"] = float(np.median([(f.t1_us - f.t0_us) / US_PER_S for f in rel.frames]))
     for name, run in runs.items():
         out[name] = record(name, run.smoothed, {"nees": pose_nees(run.smoothed_result, gt_body),
                                                 **coverage(run.smoothed_result, gt_body)})

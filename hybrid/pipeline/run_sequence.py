@@ -24,14 +24,15 @@ from typing import Any
 
 import numpy as np
 
+from hybrid.checkpoint import load_model
+from hybrid.constants import US_PER_S
 from hybrid.data.fileio import write_text_atomic
 from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import CheckpointError
 from hybrid.geometry import inverse
-from hybrid.pipeline import plots
-from hybrid.checkpoint import load_model
-from hybrid.pipeline.inference import ground_truth_trajectory, resolve_device
 from hybrid.metrics import evaluate_trajectory
+from hybrid.pipeline import plots
+from hybrid.pipeline.inference import ground_truth_trajectory, resolve_device
 from hybrid.pipeline.smoothing import pose_nees, relative_pose_consistency
 from hybrid.report import format_comparison
 
@@ -180,7 +181,7 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     if rel.masks:
         t0_us = np.array([f.t0_us for f in rel.frames])
         files.append(plots.plot_masks(plot_dir / "attention_masks.png", rel.masks,
-                                      (t0_us - t0_us[0]) * 1e-6, rel.flags))
+                                      (t0_us - t0_us[0]) / US_PER_S, rel.flags))
     if gt is not None:
         res = base.result
         files.append(plots.plot_covariance_ellipses(plot_dir / "covariance_ellipses.png", gt,

@@ -18,7 +18,7 @@ from graphs.factors import learned_covariance
 from graphs.smoother import InitialState, run_smoother
 from graphs.types import GnssFix, ImuSamples, RelativePoseMeasurement, SmootherResult
 from hybrid.bridge import network_to_measurement, swap_blocks
-from hybrid.constants import GRAVITY_MPS2
+from hybrid.constants import GRAVITY_MPS2, US_PER_S
 from hybrid.data.calib import Calibration
 from hybrid.data.config import DataConfig, PoseFrame
 from hybrid.data.sequence import BoreasSequence
@@ -83,7 +83,7 @@ def initial_state(t_us: int, T_w_b0: np.ndarray, first: RelativePoseMeasurement,
     metres off (it has no history yet); a fixed 0.1 m/s prior on it forced the graph to explain
     the error with an accelerometer bias and drifted the speed of a whole drive.
     """
-    dt_s = (first.t1_us - first.t0_us) * 1e-6
+    dt_s = (first.t1_us - first.t0_us) / US_PER_S
     vel0 = T_w_b0[:3, :3] @ first.T_i_j[:3, 3] / dt_s
     cov_trans = learned_covariance(first.cov_rot_trans, graph_cfg)[3:, 3:]
     sigma = float(np.sqrt(np.max(np.linalg.eigvalsh(cov_trans)) / dt_s**2 + graph_cfg.prior_vel_sigma_mps**2))
@@ -115,7 +115,7 @@ def gnss_fixes(sequence: BoreasSequence, opts: GnssOptions) -> list[GnssFix]:
                                                          fixes.sigma_enu_m)]
     # Derived from ground truth: the Applanix origin, so no lever arm applies.
     table = sequence.poses("radar")
-    step = int(round(1e6 / opts.rate_hz))
+    step = int(round(US_PER_S / opts.rate_hz))
     t = np.arange(int(table.t_us[0]), int(table.t_us[-1]), step, dtype=np.int64)
     T_enu_b = table.interpolate(t) @ inverse(sequence.calib.T_applanix_radar)
     rng = np.random.default_rng(opts.seed)
