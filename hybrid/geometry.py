@@ -20,6 +20,7 @@ Functions accept a single item or a leading batch dimension where noted (``(...,
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 _EPS = 1e-9
 
@@ -61,38 +62,18 @@ def vee(W: np.ndarray) -> np.ndarray:
 def so3_exp(phi: np.ndarray) -> np.ndarray:
     """Rodrigues: rotation vector (..., 3) [rad] -> rotation matrix (..., 3, 3)."""
     phi = np.asarray(phi, dtype=float)
-    theta = np.linalg.norm(phi, axis=-1)[..., None, None]
-    K = hat(phi)
-    small = theta < 1e-6
-    safe = np.where(small, 1.0, theta)
-    a = np.where(small, 1.0 - theta**2 / 6.0, np.sin(safe) / safe)
-    b = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
-    return np.eye(3) + a * K + b * (K @ K)
+    return Rotation.from_rotvec(phi.reshape(-1, 3)).as_matrix().reshape(phi.shape[:-1] + (3, 3))
 
 
 def so3_log(R: np.ndarray) -> np.ndarray:
-    """Rotation matrix (..., 3, 3) -> rotation vector (..., 3) [rad], angle in [0, pi]."""
+    """Rotation matrix (..., 3, 3) -> rotation vector (..., 3) [rad], angle in [0, pi].
+
+    Goes through the unit quaternion (scipy): the angle is ``2 atan2(|v|, w)``, which keeps full
+    precision near pi, where the trace/skew formula loses it (radar z points down in Boreas, so
+    absolute radar rotations sit near pi). At exactly pi the sign of the axis is arbitrary.
+    """
     R = np.asarray(R, dtype=float)
-    batch = R.shape[:-2]
-    Rf = R.reshape(-1, 3, 3)
-    out = np.zeros((Rf.shape[0], 3))
-    for i, Ri in enumerate(Rf):
-        cos = np.clip((np.trace(Ri) - 1.0) / 2.0, -1.0, 1.0)
-        theta = np.arccos(cos)
-        if theta < 1e-6:
-            out[i] = vee(Ri - Ri.T) / 2.0 * (1.0 + theta**2 / 6.0)
-        elif np.pi - theta < 1e-4:
-            # Near pi: axis from the symmetric part, sign from the skew part.
-            B = (Ri + np.eye(3)) / 2.0
-            k = int(np.argmax(np.diag(B)))
-            axis = B[:, k] / np.sqrt(max(B[k, k], _EPS))
-            s = vee(Ri - Ri.T)
-            if np.dot(axis, s) < 0:
-                axis = -axis
-            out[i] = axis * theta
-        else:
-            out[i] = vee(Ri - Ri.T) * theta / (2.0 * np.sin(theta))
-    return out.reshape(batch + (3,))
+    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(R.shape[:-2] + (3,))
 
 
 def rotation_angle(R: np.ndarray) -> np.ndarray:
@@ -245,9 +226,7 @@ def interpolate_poses(t_src: np.ndarray, T_src: np.ndarray, t_query: np.ndarray)
     idx = np.clip(np.searchsorted(t_src, t_query, side="right") - 1, 0, len(t_src) - 2)
     t0, t1 = t_src[idx], t_src[idx + 1]
     alpha = np.clip((t_query - t0) / np.maximum(t1 - t0, _EPS), 0.0, 1.0)
-    out = np.empty((len(t_query), 4, 4))
-    for q, (i, a) in enumerate(zip(idx, alpha)):
-        A, B = T_src[i], T_src[i + 1]
-        dR = so3_exp(a * so3_log(A[:3, :3].T @ B[:3, :3]))
-        out[q] = make_pose(A[:3, :3] @ dR, (1 - a) * A[:3, 3] + a * B[:3, 3])
-    return out
+    A, B = T_src[idx], T_src[idx + 1]
+    dR = so3_exp(alpha[:, None] * so3_log(np.swapaxes(A[:, :3, :3], -1, -2) @ B[:, :3, :3]))
+    t = (1.0 - alpha)[:, None] * A[:, :3, 3] + alpha[:, None] * B[:, :3, 3]
+    return make_pose(A[:, :3, :3] @ dR, t)
