@@ -9,7 +9,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from hybrid.constants import CAMERA_HZ, RADAR_AZIMUTHS, RADAR_ENCODER_SIZE, RADAR_HZ
+from hybrid.constants import (CAMERA_HZ, RADAR_AZIMUTHS, RADAR_ENCODER_SIZE, RADAR_HZ,
+                              RADAR_RANGE_BINS, RADAR_RANGE_RES_M)
+from hybrid.errors import ConfigError
 
 
 def _check_positive(owner: str, **values: float) -> None:
@@ -101,6 +103,29 @@ class RadarSimConfig:
     def max_range_m(self) -> float:
         """Far end of the last range bin [m]."""
         return self.range_bins * self.range_res_m
+
+
+# Named radar geometries of ``hybrid simulate --radar PRESET``; everything but the bins is shared.
+# ``navtech``: the Boreas Navtech CIR304-H before its 2021-09-21 upgrade, 3360 bins of 0.0596 m
+# (200 m), the bin size the Boreas devkit assumes for stamps before that date, so pyboreas reads
+# simulated ranges right. ``cpu``: the default, 272 bins of 0.25 m (68 m), 12x fewer bins.
+RADAR_PRESETS: dict[str, RadarSimConfig] = {
+    "cpu": RadarSimConfig(),
+    "navtech": RadarSimConfig(range_res_m=RADAR_RANGE_RES_M, range_bins=RADAR_RANGE_BINS),
+}
+_PRESET_FIELDS = ("azimuths", "encoder_size", "range_res_m", "range_bins")
+
+
+def radar_preset_overrides(name: str) -> list[str]:
+    """``--set`` overrides that select radar preset ``name`` (later ``--set`` values still win).
+
+    Raises:
+        ConfigError: unknown preset (the known ones are listed).
+    """
+    if name not in RADAR_PRESETS:
+        raise ConfigError(f"unknown radar preset {name!r}; expected one of {sorted(RADAR_PRESETS)}")
+    preset = RADAR_PRESETS[name]
+    return [f"sim.radar.{f}={getattr(preset, f)}" for f in _PRESET_FIELDS]
 
 
 @dataclass(frozen=True)

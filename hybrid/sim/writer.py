@@ -3,7 +3,7 @@
 Layout written (DESIGN §4; read back unchanged by :class:`hybrid.data.sequence.BoreasSequence`)::
 
     boreas-sim-<weather>-<trajectory>-s<seed>/
-        applanix/ radar_poses.csv (19-digit ns stamps, as Boreas) camera_poses.csv
+        applanix/ radar_poses.csv camera_poses.csv (16-digit µs stamps, as the file names)
                   lidar_poses.csv gps_post_process.csv (200 Hz, Applanix frame)
                   imu_raw.csv (raw IMU frame, gravity included) imu.csv (Applanix, gravity removed)
                   gnss.csv
@@ -16,7 +16,9 @@ Layout written (DESIGN §4; read back unchanged by :class:`hybrid.data.sequence.
 Timing over the piece ``[t0, t1]`` of the motion: radar revolution ``k`` starts at
 ``t0 + k / radar_hz``; camera image ``j`` is exposed around ``t0 + 50 ms + j / camera_hz``; IMU
 and ``gps_post_process`` on the 200 Hz grid from ``t0``. Ground-truth pose files are evaluated at
-the stamps written in the sensor files (with a jitter fault, the reported ones).
+the stamps written in the sensor files (with a jitter fault, the reported ones), in the same
+16-digit µs form as the file names: the Boreas devkit (pyboreas) builds each frame's file name
+from the pose file's stamp text, so the two must match digit for digit.
 
 Determinism: every frame draws from its own generator ``sensor_rng(seed, sensor, index)``, so
 the bytes do not depend on the number of worker processes, and no wall clock is recorded.
@@ -63,7 +65,6 @@ METADATA_FILE = "metadata.yaml"
 CAMERA_PHASE_US = 50_000  # first camera exposure centre after the piece start [us]
 LIDAR_PHASE_US = 20_000  # first lidar pose after the piece start [us]
 ROUTE_HZ = 5.0  # pose rate of the route handed to World.generate [Hz]
-_RADAR_STAMP_DIGITS = 19  # Boreas radar_poses.csv uses nanosecond stamps
 
 
 # --- trajectory specs ---------------------------------------------------------------------------
@@ -362,8 +363,7 @@ def simulate_sequence(out_dir: str | Path, trajectory_spec: str, weather: str, s
         # Ground truth at the written stamps (the radar's is its azimuth-199 stamp).
         app = tmp / "applanix"
         write_pose_csv(app / "radar_poses.csv",
-                       sensor_pose_table(motion, radar_stamps, calib.T_applanix_radar),
-                       stamp_digits=_RADAR_STAMP_DIGITS)
+                       sensor_pose_table(motion, radar_stamps, calib.T_applanix_radar))
         write_pose_csv(app / "camera_poses.csv",
                        sensor_pose_table(motion, cam_written, calib.T_applanix_camera))
         t_lidar = motion.stamps(cfg.lidar_hz, t0 + LIDAR_PHASE_US, t1)

@@ -79,8 +79,12 @@ def test_stamps_follow_boreas(tiny_seq):
         scan = decode_radar_png(seq.radar_path(i), 0.25, 128)
         assert int(seq.radar_path(i).stem) == scan.azimuth_t_us[199] == scan.t_us
     np.testing.assert_array_equal(np.diff(seq.radar_stamps_us), 250_000)
-    first = (tiny_seq / "applanix" / "radar_poses.csv").read_text().splitlines()[1].split(",")[0]
-    assert len(first) == 19  # nanoseconds, like Boreas radar_poses.csv
+    # Every pose file's stamp text is the sensor file's name (the devkit builds names from it).
+    for sensor, folder in (("radar", "radar"), ("camera", "camera")):
+        rows = (tiny_seq / "applanix" / f"{sensor}_poses.csv").read_text().splitlines()[1:]
+        stamps = [r.split(",")[0] for r in rows]
+        assert all(len(t) == 16 for t in stamps)
+        assert stamps == sorted(p.stem for p in (tiny_seq / folder).glob("*.png"))
     np.testing.assert_array_equal(seq.poses("camera").t_us, seq.camera_stamps_us)
     np.testing.assert_array_equal(np.diff(seq.camera_stamps_us), 100_000)
     np.testing.assert_array_equal(np.diff(seq.poses("applanix").t_us), 5000)  # 200 Hz
