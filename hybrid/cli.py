@@ -24,10 +24,10 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
                    help="override a config value, e.g. --set train.epochs=3 (repeatable)")
 
 
-def _load_cfg(args: argparse.Namespace):
+def _load_cfg(args: argparse.Namespace, base_overrides: list[str] | None = None):
     from hybrid.config import load_config
 
-    return load_config(args.config, args.overrides)
+    return load_config(args.config, (base_overrides or []) + args.overrides)
 
 
 def _print_json(obj) -> None:
@@ -61,9 +61,10 @@ def cmd_metrics(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     from hybrid.sim.cli_entry import run_simulate
+    from hybrid.sim.sensor_config import radar_preset_overrides
 
     run_simulate(
-        cfg=_load_cfg(args).sim,
+        cfg=_load_cfg(args, radar_preset_overrides(args.radar)).sim,
         out_dir=args.out,
         trajectory=args.trajectory,
         weather=args.weather,
@@ -174,6 +175,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--recipe", type=Path, default=None,
                    help="dataset recipe YAML (configs/sim/NAME.yaml): train/val/test splits")
     p.add_argument("--workers", type=int, default=2, help="parallel processes for --recipe")
+    from hybrid.sim.sensor_config import RADAR_PRESETS
+
+    p.add_argument("--radar", default="cpu", choices=sorted(RADAR_PRESETS),
+                   help="radar geometry: cpu (default, 272 bins of 0.25 m) or navtech (the real "
+                        "Boreas Navtech, 3360 bins of 0.0596 m, as the Boreas devkit reads it); "
+                        "--set sim.radar.* still overrides")
     p.add_argument("--preview", action="store_true",
                    help="also write preview.png: a contact sheet of radar and camera frames")
     p.add_argument("--fault", action="append", default=[], metavar="SPEC",
