@@ -2,7 +2,8 @@
 
 Each section is defined next to the code it configures; this module only composes them and
 loads YAML files from ``configs/`` (``configs/default.yaml`` for CPU work, ``configs/paper.yaml``
-for the Boreas-scale network).
+for the Boreas-scale network; in an installed wheel the same files are package data, see
+:mod:`hybrid.config_files`).
 """
 from __future__ import annotations
 
@@ -11,15 +12,12 @@ from pathlib import Path
 from typing import Any
 
 from graphs.config import GraphConfig
+from hybrid.config_files import CONFIG_DIR, DEFAULT_CONFIG, resolve_config_file  # noqa: F401
 from hybrid.configio import build_dataclass, merge, parse_overrides, read_yaml, to_dict
 from hybrid.data.config import DataConfig
 from hybrid.sim.config import SimConfig
 from hybrid.train.config import TrainConfig
 from network.config import ModelConfig
-
-REPO_ROOT = Path(__file__).resolve().parent.parent
-CONFIG_DIR = REPO_ROOT / "configs"
-DEFAULT_CONFIG = CONFIG_DIR / "default.yaml"
 
 
 @dataclass(frozen=True)
@@ -49,10 +47,12 @@ class Config:
 def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> Config:
     """Load a YAML config (default: ``configs/default.yaml``) and apply ``--set`` overrides.
 
+    ``path`` may also name a shipped config (``paper``, ``configs/paper.yaml``) from any folder.
+
     Raises:
         ConfigError: unknown keys (listed), wrong types, unreadable file.
     """
-    raw: dict[str, Any] = read_yaml(path if path is not None else DEFAULT_CONFIG)
+    raw: dict[str, Any] = read_yaml(resolve_config_file(path) if path is not None else DEFAULT_CONFIG)
     raw = merge(raw, parse_overrides(list(overrides)))
     return build_dataclass(Config, raw)
 

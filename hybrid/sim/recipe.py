@@ -31,6 +31,7 @@ from typing import Any
 import yaml
 from tqdm import tqdm
 
+from hybrid.config_files import resolve_config_file
 from hybrid.configio import build_dataclass, merge, read_yaml, to_dict
 from hybrid.constants import WEATHERS
 from hybrid.data.fileio import write_text_atomic
@@ -84,7 +85,7 @@ def load_recipe(path: str | Path, base_cfg: SimConfig | None = None) -> Recipe:
         ConfigError: unknown keys or wrong types (naming ``<file>:splits.<split>[i]``), no splits.
         SimulationError: bad trajectory spec, unknown weather, bad fault spec, duplicate sequence.
     """
-    path = Path(path)
+    path = resolve_config_file(path, under="sim")
     raw = read_yaml(path)
     unknown = sorted(set(raw) - {"sim", "splits"})
     if unknown:
