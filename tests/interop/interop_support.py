@@ -1,0 +1,12 @@
+"""Helpers shared by the interop tests (kept out of conftest.py so tests can import them)."""
+from __future__ import annotations
+
+
+def ground_truth_beside_predictions() -> bool:
+    """Whether run-sequence writes the ground truth beside each prediction and both protocols
+    into metrics.json (the one-engine pipeline, ``hybrid.pipeline.replay``)."""
+    try:
+        import hybrid.pipeline.replay  # noqa: F401
+    except ImportError:
+        return False
+    return True
