@@ -11,12 +11,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from hybrid.data.fileio import decode_png, write_bytes_atomic
+from hybrid.data.fileio import decode_image_source, write_bytes_atomic
 from hybrid.errors import DataError
 
 
-def read_camera_png(path: str | Path, height: int, width: int) -> np.ndarray:
-    """Read a camera PNG as RGB and resize it to ``(height, width)``.
+def read_camera_png(source: str | Path | bytes | np.ndarray, height: int, width: int) -> np.ndarray:
+    """Read a camera image as RGB and resize it to ``(height, width)``.
+
+    ``source``: a PNG file, encoded image bytes (PNG or JPEG, e.g. a ROS ``CompressedImage``;
+    stored BGR as OpenCV decodes them), or an (H, W, 3) uint8 RGB array (a ROS ``rgb8`` image).
 
     Returns:
         (height, width, 3) uint8 RGB.
@@ -25,14 +28,17 @@ def read_camera_png(path: str | Path, height: int, width: int) -> np.ndarray:
         DataError: missing, corrupt or truncated file, or not a 3-channel 8-bit image (names the
             file).
     """
-    path = Path(path)
     if height < 1 or width < 1:
-        raise DataError(f"{path}: camera size must be positive, got {height}x{width} px")
-    img = decode_png(path, "camera", "image")
+        label = source if isinstance(source, (str, Path)) else "camera image"
+        raise DataError(f"{label}: camera size must be positive, got {height}x{width} px")
+    img, where = decode_image_source(source, "camera", "image")
     if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] not in (3, 4):
-        raise DataError(f"{path}: camera PNG must be 8-bit RGB, got shape {img.shape} {img.dtype}")
-    rgb = cv2.cvtColor(img, cv2.COLOR_BGR2RGB if img.shape[2] == 3 else cv2.COLOR_BGRA2RGB)
-    return resize_camera(rgb, height, width)
+        raise DataError(f"{where}: camera PNG must be 8-bit RGB, got shape {img.shape} {img.dtype}")
+    if isinstance(source, np.ndarray):
+        rgb = img[..., :3]
+    else:
+        rgb = cv2.cvtColor(img, cv2.COLOR_BGR2RGB if img.shape[2] == 3 else cv2.COLOR_BGRA2RGB)
+    return resize_camera(np.ascontiguousarray(rgb), height, width)
 
 
 def resize_camera(rgb: np.ndarray, height: int, width: int) -> np.ndarray:

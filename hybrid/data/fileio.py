@@ -70,6 +70,29 @@ def decode_png(path: Path, sensor: str, item: str) -> np.ndarray:
     return img
 
 
+def decode_image_source(source: "str | Path | bytes | bytearray | memoryview | np.ndarray",
+                        sensor: str, item: str) -> tuple[np.ndarray, str]:
+    """An image given as a file path, encoded bytes (PNG, JPEG: a ROS ``CompressedImage``) or an
+    already decoded array -> (decoded array as stored, a name for error messages).
+
+    Raises:
+        DataError: unreadable file, or bytes that do not decode (names the source and sensor).
+    """
+    import cv2
+
+    if isinstance(source, np.ndarray):
+        return source, f"{sensor} {item} array"
+    if isinstance(source, (bytes, bytearray, memoryview)):
+        raw = np.frombuffer(source, dtype=np.uint8)
+        img = cv2.imdecode(raw, cv2.IMREAD_UNCHANGED) if raw.size else None
+        where = f"{sensor} {item} bytes"
+        if img is None:
+            raise DataError(f"{where}: corrupt or truncated encoded image ({raw.size} bytes)")
+        return img, where
+    path = Path(source)
+    return decode_png(path, sensor, item), str(path)
+
+
 def format_stamp(t_us: int, stamp_digits: int = US_DIGITS) -> str:
     """int64 µs -> the file text: 16-digit µs or 19-digit ns (µs * 1000)."""
     if stamp_digits == US_DIGITS:

@@ -32,7 +32,7 @@ from hybrid.constants import (
     RADAR_RANGE_OFFSET_M,
     RADAR_VALID_FLAG,
 )
-from hybrid.data.fileio import decode_png, write_bytes_atomic
+from hybrid.data.fileio import decode_image_source, write_bytes_atomic
 from hybrid.errors import DataError, SyncError
 
 _TWO_PI = 2.0 * np.pi
@@ -111,12 +111,7 @@ class RadarScan:
 def encode_radar_png(path: str | Path, scan: RadarScan) -> None:
     """Write ``scan`` as a Boreas polar PNG (atomic). The file name is the caller's choice
     (Boreas: ``radar/<scan.t_us>.png``)."""
-    num_az = scan.num_azimuths
-    img = np.empty((num_az, RADAR_META_COLS + scan.num_bins), dtype=np.uint8)
-    img[:, :_STAMP_BYTES] = scan.azimuth_t_us.astype("<i8").view(np.uint8).reshape(num_az, 8)
-    img[:, 8:10] = scan.encoder.astype("<u2").view(np.uint8).reshape(num_az, 2)
-    img[:, 10] = np.where(scan.valid, RADAR_VALID_FLAG, 0).astype(np.uint8)
-    img[:, RADAR_META_COLS:] = scan.power
+    img = radar_scan_pixels(scan)
     # No PNG row filter: on radar power rows it gives ~10 % smaller files than OpenCV's default
     # (SUB) and decodes 30-50 % faster (benchmarks/bench_reader.py); still lossless.
     ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE])
@@ -125,11 +120,13 @@ def encode_radar_png(path: str | Path, scan: RadarScan) -> None:
     write_bytes_atomic(path, buf.tobytes())
 
 
-def decode_radar_png(path: str | Path, range_res_m: float,
+def decode_radar_png(source: str | Path | bytes | np.ndarray, range_res_m: float,
                      expected_bins: int | None = None) -> RadarScan:
-    """Read a Boreas polar radar PNG (lossless inverse of :func:`encode_radar_png`).
+    """Read a Boreas polar radar scan (lossless inverse of :func:`encode_radar_png`).
 
     Args:
+        source: the PNG file, its bytes, or the decoded ``(A, 11 + R)`` uint8 pixel rows (as a
+            ROS ``sensor_msgs/Image`` carries them, :mod:`hybrid.ros.messages`).
         range_res_m: range bin size [m] of the sequence.
         expected_bins: number of range bins the sequence declares, if known.
 
@@ -138,18 +135,17 @@ def decode_radar_png(path: str | Path, range_res_m: float,
             wrong number of range bins, a valid flag other than 0/255, encoder count >= 5600.
         SyncError: azimuth stamps not strictly increasing.
     """
-    path = Path(path)
-    img = decode_png(path, "radar", "scan")
+    img, where = decode_image_source(source, "radar", "scan")
     if img.ndim != 2 or img.dtype != np.uint8:
-        raise DataError(f"{path}: radar PNG must be 8-bit grayscale, got shape {img.shape} "
+        raise DataError(f"{where}: radar PNG must be 8-bit grayscale, got shape {img.shape} "
                         f"{img.dtype}")
     num_az, width = img.shape
     if width < RADAR_META_COLS:
-        raise DataError(f"{path}: radar PNG has {width} columns, expected at least "
+        raise DataError(f"{where}: radar PNG has {width} columns, expected at least "
                         f"{RADAR_META_COLS} metadata columns plus range bins")
     num_bins = width - RADAR_META_COLS
     if expected_bins is not None and num_bins != expected_bins:
-        raise DataError(f"{path}: radar PNG has {num_bins} range bins ({width} columns), "
+        raise DataError(f"{where}: radar PNG has {num_bins} range bins ({width} columns), "
                         f"expected {expected_bins} bins ({expected_bins + RADAR_META_COLS} columns)")
     meta = np.ascontiguousarray(img[:, :RADAR_META_COLS])
     azimuth_t_us = meta[:, :_STAMP_BYTES].copy().view("<i8").reshape(num_az).astype(np.int64)
@@ -158,21 +154,33 @@ def decode_radar_png(path: str | Path, range_res_m: float,
     bad_flag = (flags != RADAR_VALID_FLAG) & (flags != 0)
     if np.any(bad_flag):
         row = int(np.argmax(bad_flag))
-        raise DataError(f"{path}: azimuth row {row} has valid flag {int(flags[row])}, "
+        raise DataError(f"{where}: azimuth row {row} has valid flag {int(flags[row])}, "
                         f"expected {RADAR_VALID_FLAG} (valid) or 0")
     if np.any(encoder >= RADAR_ENCODER_SIZE):
         row = int(np.argmax(encoder >= RADAR_ENCODER_SIZE))
-        raise DataError(f"{path}: azimuth row {row} has encoder count {int(encoder[row])}, "
+        raise DataError(f"{where}: azimuth row {row} has encoder count {int(encoder[row])}, "
                         f"expected < {RADAR_ENCODER_SIZE}")
     steps = np.diff(azimuth_t_us)
     if np.any(steps <= 0):
         row = int(np.argmax(steps <= 0)) + 1
-        raise SyncError(f"{path}: azimuth row {row} stamp {int(azimuth_t_us[row])} µs is not after "
+        raise SyncError(f"{where}: azimuth row {row} stamp {int(azimuth_t_us[row])} µs is not after "
                         f"row {row - 1} ({int(azimuth_t_us[row - 1])} µs); expected strictly "
                         f"increasing azimuth stamps")
     return RadarScan(int(azimuth_t_us[scan_stamp_index(num_az)]), azimuth_t_us, encoder,
                      flags == RADAR_VALID_FLAG, np.ascontiguousarray(img[:, RADAR_META_COLS:]),
                      float(range_res_m))
+
+
+def radar_scan_pixels(scan: RadarScan) -> np.ndarray:
+    """The ``(A, 11 + R)`` uint8 pixel rows of the Boreas radar PNG of ``scan`` (stamp, encoder
+    count, valid flag, power per azimuth): what the PNG stores and a ROS radar image carries."""
+    num_az = scan.num_azimuths
+    img = np.empty((num_az, RADAR_META_COLS + scan.num_bins), dtype=np.uint8)
+    img[:, :_STAMP_BYTES] = scan.azimuth_t_us.astype("<i8").view(np.uint8).reshape(num_az, 8)
+    img[:, 8:10] = scan.encoder.astype("<u2").view(np.uint8).reshape(num_az, 2)
+    img[:, 10] = np.where(scan.valid, RADAR_VALID_FLAG, 0).astype(np.uint8)
+    img[:, RADAR_META_COLS:] = scan.power
+    return img
 
 
 # --- polar -> cartesian ---------------------------------------------------------------------
