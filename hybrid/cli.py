@@ -85,11 +85,27 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sequence_from_bag(args: argparse.Namespace):
+    """A bag argument becomes a Boreas folder under OUT/sequence (hybrid.ros.bag.import_bag)."""
+    from hybrid.ros.bag import import_bag, is_bag
+
+    if args.sequence is None or not is_bag(args.sequence):
+        if args.calib is not None:
+            log.warning("--calib applies to bag input only; %s is read with its own calib/",
+                        args.sequence)
+        return args.sequence
+    seq = import_bag(args.sequence, args.out / "sequence", _load_cfg(args).ros,
+                     calib_dir=args.calib, overwrite=True)
+    log.info("bag %s read into %s", args.sequence, seq)
+    return seq
+
+
 def cmd_run_sequence(args: argparse.Namespace) -> int:
     from hybrid.pipeline.run_sequence import run_sequence
 
+    sequence = _sequence_from_bag(args)
     summary = run_sequence(
-        sequence=args.sequence,
+        sequence=sequence,
         checkpoint=args.checkpoint,
         out_dir=args.out,
         mode=args.mode,
@@ -98,10 +114,32 @@ def cmd_run_sequence(args: argparse.Namespace) -> int:
         config_path=args.config,
         device=args.device,
     )
+    if args.odometry_bag is not None:
+        from hybrid.data.calib import read_calibration
+        from hybrid.ros.bag import write_run_odometry
+
+        seq_dir = Path(sequence) if sequence is not None else next(args.out.glob("default-sequence/*"))
+        n = write_run_odometry(args.out, read_calibration(seq_dir / "calib"), args.odometry_bag,
+                               _load_cfg(args).ros)
+        log.info("%d smoothed poses written to %s", n, args.odometry_bag)
     if args.json:
         _print_json(summary.metrics)
     else:
         print(summary.table)
+    return 0
+
+
+def cmd_export_bag(args: argparse.Namespace) -> int:
+    from hybrid.ros.bag import export_bag
+
+    cfg = _load_cfg(args)
+    ros = cfg.ros
+    if args.compressed:
+        from dataclasses import replace
+
+        ros = replace(ros, camera_compressed=True)
+    out = export_bag(args.sequence, args.out, ros, cfg.data, storage=args.storage)
+    print(out)
     return 0
 
 
@@ -208,7 +246,13 @@ def build_parser() -> argparse.ArgumentParser:
                                    "metrics.json and plots. Without SEQUENCE, simulates a short "
                                    "seeded default sequence and uses the shipped checkpoint.")
     p.add_argument("sequence", type=Path, nargs="?", default=None,
-                   help="sequence folder (default: simulate the embedded default sequence)")
+                   help="sequence folder or ROS bag (.bag, ROS 2 folder/.db3/.mcap; topics from "
+                        "--set ros.*) (default: simulate the embedded default sequence)")
+    p.add_argument("--calib", type=Path, default=None,
+                   help="Boreas calib/ folder for a bag that carries no calibration")
+    p.add_argument("--odometry-bag", type=Path, default=None, metavar="BAG",
+                   help="also write the smoothed poses as nav_msgs/Odometry (covariance in ROS "
+                        "order x y z rx ry rz) to BAG (.bag: ROS 1, else a ROS 2 folder)")
     p.add_argument("--checkpoint", type=Path, default=None,
                    help="model checkpoint (default: the shipped checkpoint)")
     p.add_argument("--out", type=Path, default=Path("out/run-sequence"), help="output folder")
@@ -220,6 +264,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print metrics.json instead of the table")
     _add_config_args(p)
     p.set_defaults(func=cmd_run_sequence)
+
+    p = sub.add_parser("export-bag", help="write a Boreas-layout sequence as a ROS bag",
+                       description="Write a sequence as a ROS bag: radar as sensor_msgs/Image "
+                                   "(Boreas polar rows), camera Image (or CompressedImage), "
+                                   "sensor_msgs/Imu, NavSatFix, and the ground-truth, calibration "
+                                   "and metadata files as std_msgs/String. OUT.bag: ROS 1; "
+                                   "otherwise a ROS 2 bag folder.")
+    p.add_argument("sequence", type=Path, help="sequence folder")
+    p.add_argument("out", type=Path, help="OUT.bag (ROS 1) or a new ROS 2 bag folder")
+    p.add_argument("--storage", choices=("sqlite3", "mcap"), default=None,
+                   help="ROS 2 storage (default: mcap if OUT ends in .mcap, else sqlite3)")
+    p.add_argument("--compressed", action="store_true",
+                   help="camera as CompressedImage (the PNG files) instead of rgb8 Image")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_export_bag)
 
     p = sub.add_parser("evaluate", help="the paper's tables for many sequences and models",
                        description="Evaluate one or more checkpoints on a folder of sequences: "

@@ -15,6 +15,7 @@ from graphs.config import GraphConfig
 from hybrid.config_files import CONFIG_DIR, DEFAULT_CONFIG, resolve_config_file  # noqa: F401
 from hybrid.configio import build_dataclass, merge, parse_overrides, read_yaml, to_dict
 from hybrid.data.config import DataConfig
+from hybrid.ros.config import RosConfig
 from hybrid.sim.config import SimConfig
 from hybrid.train.config import TrainConfig
 from network.config import ModelConfig
@@ -29,6 +30,7 @@ class Config:
     train: TrainConfig = field(default_factory=TrainConfig)
     graph: GraphConfig = field(default_factory=GraphConfig)
     sim: SimConfig = field(default_factory=SimConfig)
+    ros: RosConfig = field(default_factory=RosConfig)
 
     def __post_init__(self) -> None:
         # The network's input sizes must be the reader's output sizes (one truth, checked once).

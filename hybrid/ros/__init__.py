@@ -1,0 +1,10 @@
+"""ROS bag input and output (optional extra ``[ros]``: the pure-Python ``rosbags`` package).
+
+* :mod:`hybrid.ros.config`: topics, frame ids and the UTM zone (``ros:`` config section);
+* :mod:`hybrid.ros.messages`: sensor messages <-> the project's types;
+* :mod:`hybrid.ros.bag`: ``export_bag`` (a Boreas folder as a bag), ``import_bag`` (a bag as a
+  Boreas folder, what ``hybrid run-sequence BAG`` runs), ``BagSource`` (the bag as a stream of
+  sensor messages for :class:`hybrid.Estimator`) and ``OdometryBagWriter`` (estimates as
+  ``nav_msgs/Odometry``);
+* :mod:`hybrid.ros.utm`: WGS84 <-> UTM for ``sensor_msgs/NavSatFix``.
+"""
