@@ -166,6 +166,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 # --- parser ------------------------------------------------------------------------------------
 
 def build_parser() -> argparse.ArgumentParser:
+    from hybrid.sim.sensor_config import RADAR_PRESETS
+
     parser = argparse.ArgumentParser(
         prog="hybrid",
         description="RaCI-Net + GTSAM radar/camera/IMU odometry for adverse weather "
@@ -213,8 +215,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--recipe", type=Path, default=None,
                    help="dataset recipe YAML (configs/sim/NAME.yaml): train/val/test splits")
     p.add_argument("--workers", type=int, default=2, help="parallel processes for --recipe")
-    from hybrid.sim.sensor_config import RADAR_PRESETS
-
     p.add_argument("--radar", default="cpu", choices=sorted(RADAR_PRESETS),
                    help="radar geometry: cpu (default, 272 bins of 0.25 m) or navtech (the real "
                         "Boreas Navtech, 3360 bins of 0.0596 m, as the Boreas devkit reads it); "
