@@ -697,7 +697,7 @@ class Estimator:
             self._imu_t.popleft()
             self._imu_w.popleft()
             self._imu_a.popleft()
-        # Camera: keep the last image at or before t_need (closest-image and gap checks).
+        # Camera: keep the last image at or before t_need (the closest image may lie before it).
         while len(self._cam_t) >= 2 and self._cam_t[1] <= t_need:
             self._cam_t.popleft()
             self._cam_img.popleft()

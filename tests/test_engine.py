@@ -243,3 +243,20 @@ def test_bad_initial_pose_is_one_line_exit_2(fault_seq, checkpoint, tmp_path, ca
     assert rc == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--initial-pose" in err[0]
+
+
+def test_an_unreadable_radar_scan_is_a_dropped_scan(fault_seq, loaded, offline, tmp_path, caplog):
+    model, cfg = loaded
+    copy = tmp_path / "corrupt"
+    shutil.copytree(fault_seq, copy)
+    seq = BoreasSequence(copy, cfg.data)
+    path = seq.radar_path(20)
+    path.write_bytes(path.read_bytes()[:40])  # truncated PNG
+    with caplog.at_level("WARNING", logger="hybrid"):
+        rp = estimate_sequence(seq, model, cfg, mode="incremental").replay
+    assert any("radar scan 20 unusable" in r.getMessage() for r in caplog.records)
+    t20 = int(seq.radar_stamps_us[20])
+    assert t20 not in [e.t_us for e in rp.estimates]
+    after = [e for e in rp.estimates if e.t_us > t20][0]  # the interval over the lost scan
+    assert after.imu_only and np.all(np.isfinite(after.T_w_b))
+    assert sum(e.imu_only for e in rp.estimates) == sum(e.imu_only for e in offline.replay.estimates) + 1

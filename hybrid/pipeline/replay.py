@@ -9,6 +9,10 @@ streaming ones. Ground truth is never read here: the first pose is the caller's 
 
 The incremental (ISAM2) trajectory is the engine's own; the batch trajectory is the
 Levenberg-Marquardt smoother over the same measurements (:func:`batch_smooth`).
+
+An unreadable radar scan or camera image is skipped, as a live system would lose the message:
+a lost scan is a dropped scan (the interval is propagated with the IMU), a lost image leaves
+its stamps camera-invalid.
 """
 from __future__ import annotations
 
