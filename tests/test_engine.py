@@ -260,3 +260,28 @@ def test_an_unreadable_radar_scan_is_a_dropped_scan(fault_seq, loaded, offline, 
     after = [e for e in rp.estimates if e.t_us > t20][0]  # the interval over the lost scan
     assert after.imu_only and np.all(np.isfinite(after.T_w_b))
     assert sum(e.imu_only for e in rp.estimates) == sum(e.imu_only for e in offline.replay.estimates) + 1
+
+
+def test_networks_and_baselines_share_the_checkpoints_graph(tmp_path, caplog):
+    """One evaluate run, one graph: the baseline runs with the network checkpoint's recommended
+    graph settings, and the log names the fields that differ from its own."""
+    import dataclasses
+
+    from hybrid.pipeline.evaluate import _Model, shared_graph
+
+    cfg = tiny_config()
+    cfg = dataclasses.replace(cfg, graph=dataclasses.replace(cfg.graph, learned_cov_scale=7.0))
+    ckpt = save_checkpoint(tmp_path / "net.pt", config=cfg, model_state=RaciNet(cfg.model).state_dict(),
+                           epoch=0, loss_weights=torch.zeros(6))
+    models = [_Model("baseline:radar-icp", (), None, "cpu"), _Model(str(ckpt), (), None, "cpu")]
+    assert models[0].cfg.graph.learned_cov_scale != 7.0  # the packaged default
+    with caplog.at_level("WARNING", logger="hybrid"):
+        graph, source = shared_graph(models)
+    assert source == str(ckpt) and graph.learned_cov_scale == 7.0
+    assert all(m.cfg.graph == graph for m in models)
+    line = [r.getMessage() for r in caplog.records if "graph settings differ" in r.getMessage()]
+    assert len(line) == 1 and "baseline:radar-icp" in line[0] and "learned_cov_scale" in line[0]
+    # --set wins over the checkpoint for every model
+    models = [_Model(str(ckpt), ("graph.learned_cov_scale=2",), None, "cpu"),
+              _Model("baseline:radar-icp", ("graph.learned_cov_scale=2",), None, "cpu")]
+    assert shared_graph(models)[0].learned_cov_scale == 2.0
