@@ -6,16 +6,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-import torch
-
 pytest.importorskip("rosbags")
 
+import hybrid  # noqa: E402
 from hybrid.data.sequence import BoreasSequence  # noqa: E402
 from hybrid.estimator import Estimator  # noqa: E402
 from hybrid.ros.bag import BagSource, OdometryBagWriter, export_bag, read_odometry_bag  # noqa: E402
-from hybrid.train.checkpoint import save_checkpoint  # noqa: E402
-from network.raci_net import RaciNet  # noqa: E402
-from tiny import tiny_config, tiny_sim_config  # noqa: E402
+from tiny import tiny_sim_config  # noqa: E402
+
+SHIPPED = Path(hybrid.__file__).resolve().parent / "assets" / "raci_default.pt"
 
 
 @pytest.fixture(scope="module")
@@ -23,13 +22,8 @@ def setup(tmp_path_factory):
     from hybrid.sim.writer import simulate_sequence
 
     root = tmp_path_factory.mktemp("bagstream")
-    seq_dir = simulate_sequence(root, "procedural:25", "night", 6, tiny_sim_config())
-    torch.set_num_threads(1)
-    torch.manual_seed(0)
-    cfg = tiny_config()
-    ckpt = save_checkpoint(root / "tiny.pt", config=cfg, model_state=RaciNet(cfg.model).state_dict(),
-                           epoch=0, loss_weights=torch.zeros(6))
-    return BoreasSequence(seq_dir), ckpt, export_bag(seq_dir, root / "drive.bag")
+    seq_dir = simulate_sequence(root, "procedural:15", "night", 6, tiny_sim_config())
+    return BoreasSequence(seq_dir), SHIPPED, export_bag(seq_dir, root / "drive.bag")
 
 
 def _push(est: Estimator, msg) -> list:
