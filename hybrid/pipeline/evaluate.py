@@ -3,6 +3,8 @@
 Models are checkpoints (RaCI-Net variants: two-stage, soft fusion, ablations) or classical
 baselines: ``baseline:radar-icp`` (strongest returns + point-to-point ICP, no learning, with
 fixed covariances; through the same open-loop / smoothed / smoothed+GNSS path),
+``baseline:kiss-icp`` (KISS-ICP on the strongest returns with per-azimuth deskew, the same fixed
+covariances; needs the ``kiss`` extra, :mod:`hybrid.baselines.kiss_icp`),
 ``baseline:mean-motion`` (the training split's mean relative pose for every frame, with the
 training spread as its covariance: what a network that learned nothing from its sensors would
 output; needs ``DATA/train``) and ``baseline:imu`` (IMU-only dead reckoning from the true initial
@@ -44,7 +46,7 @@ log = logging.getLogger(__name__)
 
 TRAJECTORIES = ("open_loop", "smoothed", "smoothed_gnss")
 BASELINE_PREFIX = "baseline:"
-BASELINES = ("radar-icp", "mean-motion", "imu")
+BASELINES = ("radar-icp", "kiss-icp", "mean-motion", "imu")
 # Fixed 1-sigma of the ICP baseline's relative poses [t(3) m, r(3) rad] for the smoother:
 # the tolerance its tests state for clear weather (0.3 m, 0.5 deg), z/roll/pitch unobserved.
 ICP_SIGMAS = np.array([0.3, 0.3, 0.5, np.radians(1.0), np.radians(1.0), np.radians(0.5)])
@@ -78,6 +80,18 @@ def _icp_relative_poses(seq: BoreasSequence, cfg: Config) -> RelativePoses:
     return RelativePoses(frames=frames, pose=np.stack(poses), cov=cov, masks={})
 
 
+def _kiss_relative_poses(seq: BoreasSequence, cfg: Config) -> RelativePoses:
+    from hybrid.baselines import kiss_icp
+    from hybrid.data.frames import build_frames
+    from hybrid.geometry import pose_to_vec
+
+    frames = build_frames(seq, cfg.data)
+    T = kiss_icp.relative_poses(frames, seq.load_radar)
+    cov = np.broadcast_to(np.diag(ICP_SIGMAS**2), (len(frames), 6, 6)).copy()
+    return RelativePoses(frames=frames, pose=np.array([pose_to_vec(t) for t in T]).reshape(-1, 6),
+                         cov=cov, masks={})
+
+
 def mean_motion(train_dir: Path, cfg: Config) -> tuple[np.ndarray, np.ndarray]:
     """Mean and population std ``(6,)`` of the relative poses (network order) of every frame of
     the sequences in ``train_dir``."""
@@ -105,6 +119,10 @@ class _Model:
                                 + ", ".join(BASELINE_PREFIX + b for b in BASELINES))
             self.name, self.model = kind, None
             self.cfg = load_config(config_path, overrides)
+            if kind == "kiss-icp":
+                from hybrid.baselines.kiss_icp import require_kiss_icp
+
+                require_kiss_icp()
             if kind == "mean-motion":
                 if train_dir is None:
                     raise DataError("baseline:mean-motion needs the training split (train_dir)")
@@ -119,7 +137,7 @@ class _Model:
     @property
     def cacheable(self) -> bool:
         """Whether the relative poses are worth caching (the network and ICP; not the others)."""
-        return self.model is not None or self.name == "radar-icp"
+        return self.model is not None or self.name in ("radar-icp", "kiss-icp")
 
     def source(self) -> str:
         """Cache key: the network's weights and the settings that shape its input/output."""
@@ -156,6 +174,8 @@ class _Model:
             mean, std = self.motion
             cov = np.broadcast_to(np.diag(np.maximum(std, 1e-6) ** 2), (len(frames), 6, 6)).copy()
             return RelativePoses(frames=frames, pose=np.tile(mean, (len(frames), 1)), cov=cov, masks={})
+        if self.model is None and self.name == "kiss-icp":
+            return _kiss_relative_poses(seq, self.cfg)
         if self.model is None:
             return _icp_relative_poses(seq, self.cfg)
         pred = predict_sequence(self.model, seq, self.cfg.data, self.device,

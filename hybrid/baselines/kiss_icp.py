@@ -1,0 +1,207 @@
+"""KISS-ICP (the ``kiss-icp`` package, Vizzo et al. 2023) as a radar odometry baseline.
+
+KISS-ICP registers each scan to a local voxel map with point-to-point ICP, an adaptive
+correspondence threshold and a constant-velocity prediction. It is a lidar method; for the
+Navtech radar it runs on a sparse point cloud made from each scan:
+
+1. :func:`scan_points`: in every valid azimuth, the ``k`` strongest bins with power above
+   ``min_power`` and range in ``[min_range_m, max_range_m]``, as radar-frame points
+   ``(r cos a, r sin a, 0)`` with ``r = b * res + RADAR_RANGE_OFFSET_M`` (ARCHITECTURE.md), each
+   carrying the stamp of its azimuth.
+2. :func:`deskew`: each azimuth has its own stamp, so under constant velocity every point is moved
+   to the scan stamp ``t_us``: the sensor pose at azimuth time ``t_i`` in the frame at ``t_us`` is
+   ``Exp(xi (t_i - t_us))``, ``xi`` the last relative motion per second, and the point seen then is
+   ``p_stamp = Exp(xi (t_i - t_us)) p``. KISS-ICP's own deskew is switched off: it rescales the
+   stamps of a cloud to [0, 1] and corrects to the cloud's last point, while here the pose must be
+   the one at the scan stamp (the stamp of the ground truth and of the other estimators).
+3. :meth:`KissRadarOdometry.register`: the package's ``KissICP.register_frame`` (voxelisation,
+   adaptive threshold, registration to the local map, map update) returns the pose of the scan in
+   the first scan's radar frame.
+
+:func:`relative_poses` gives ``T_k_k1`` (N, 4, 4) for estimation frames (consecutive scans); the
+odometry restarts after a frame that follows a gap (its local map would be stale).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Protocol, Sequence
+
+import numpy as np
+
+from hybrid.constants import RADAR_RANGE_OFFSET_M
+from hybrid.data.radar import RadarScan
+from hybrid.errors import ConfigError, DataError
+from hybrid.geometry import inverse, se3_log
+
+INSTALL_HINT = "pip install 'raci-hybrid[kiss]' (or pip install kiss-icp)"
+
+
+@dataclass(frozen=True)
+class KissIcpConfig:
+    """Point extraction and KISS-ICP settings for the Navtech radar."""
+
+    k_strongest: int = 8  # returns kept per azimuth
+    min_power: int = 71  # uint8 power threshold: keep power > 70/255
+    min_range_m: float = 2.5
+    max_range_m: float = 68.0
+    voxel_m: float = 0.75  # KISS-ICP mapping.voxel_size
+    deskew: bool = True  # per-azimuth motion compensation to the scan stamp
+    max_points_per_voxel: int = 20  # KISS-ICP default
+    initial_threshold_m: float = 2.0  # KISS-ICP default adaptive-threshold start
+    min_motion_m: float = 0.1  # KISS-ICP default: smaller model deviations do not update sigma
+    max_threads: int = 1  # one core, as the other baselines
+
+    def __post_init__(self) -> None:
+        if self.k_strongest < 1 or not 0 <= self.min_power <= 255:
+            raise ValueError(f"KissIcpConfig: need k_strongest >= 1 and min_power in [0, 255], "
+                             f"got {self.k_strongest}, {self.min_power}")
+        if not 0 <= self.min_range_m < self.max_range_m or self.voxel_m <= 0:
+            raise ValueError(f"KissIcpConfig: need 0 <= min_range_m < max_range_m and voxel_m > 0, "
+                             f"got {self.min_range_m}, {self.max_range_m}, {self.voxel_m} m")
+
+
+def require_kiss_icp():
+    """The ``kiss_icp`` package, or a one-line :class:`ConfigError` saying how to install it."""
+    try:
+        import kiss_icp.kiss_icp
+        import kiss_icp.config
+    except ImportError as err:
+        raise ConfigError(f"baseline:kiss-icp needs the kiss-icp package ({err}); "
+                          f"install it with: {INSTALL_HINT}") from err
+    return kiss_icp
+
+
+@dataclass(frozen=True, eq=False)
+class ScanPoints:
+    """Points of one scan in its radar frame: ``xyz (N, 3)`` [m] (z = 0) and ``dt_s (N,)``, the
+    stamp of each point's azimuth minus the scan stamp [s]."""
+
+    xyz: np.ndarray
+    dt_s: np.ndarray
+
+
+def scan_points(scan: RadarScan, cfg: KissIcpConfig = KissIcpConfig()) -> ScanPoints:
+    """The ``k`` strongest returns per valid azimuth above ``min_power`` within the range gate.
+
+    Raises:
+        DataError: the scan has no range bins.
+    """
+    power = np.asarray(scan.power)
+    if power.ndim != 2 or power.shape[1] == 0:
+        raise DataError(f"scan_points: radar power must be (A, R) with R > 0, got {power.shape}")
+    A, R = power.shape
+    ranges = np.arange(R) * scan.range_res_m + RADAR_RANGE_OFFSET_M
+    p = power.astype(np.int16)
+    p[:, (ranges < cfg.min_range_m) | (ranges > cfg.max_range_m)] = -1
+    p[~np.asarray(scan.valid)] = -1
+    k = min(cfg.k_strongest, R)
+    idx = np.argpartition(-p, k - 1, axis=1)[:, :k]
+    keep = np.take_along_axis(p, idx, 1) >= cfg.min_power
+    rows = np.broadcast_to(np.arange(A)[:, None], idx.shape)[keep]
+    r = ranges[idx[keep]]
+    az = scan.azimuths_rad[rows]
+    xyz = np.stack([r * np.cos(az), r * np.sin(az), np.zeros_like(r)], axis=1)
+    dt_s = (scan.azimuth_t_us[rows] - scan.t_us).astype(np.float64) * 1e-6
+    return ScanPoints(xyz, dt_s)
+
+
+def _se3_exp_rows(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Row-wise SE(3) exponential of tangents ``(N, 6)`` in GTSAM order ``[omega, v]``:
+    rotations ``(N, 3, 3)`` (Rodrigues) and translations ``(N, 3)`` (``J_l(omega) v``)."""
+    w, v = xi[:, :3], xi[:, 3:]
+    th = np.linalg.norm(w, axis=1)
+    small = th < 1e-9
+    ths = np.where(small, 1.0, th)
+    # Taylor limits at theta -> 0: a -> 1, b -> 1/2, c -> 1/6
+    a = np.where(small, 1.0, np.sin(ths) / ths)
+    b = np.where(small, 0.5, (1.0 - np.cos(ths)) / ths**2)
+    c = np.where(small, 1.0 / 6.0, (ths - np.sin(ths)) / ths**3)
+    W = np.zeros((len(xi), 3, 3))
+    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+    W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+    W2 = W @ W
+    eye = np.eye(3)[None]
+    R = eye + a[:, None, None] * W + b[:, None, None] * W2
+    J = eye + b[:, None, None] * W + c[:, None, None] * W2
+    return R, np.einsum("nij,nj->ni", J, v)
+
+
+def deskew(points: ScanPoints, xi_per_s: np.ndarray) -> np.ndarray:
+    """Points ``(N, 3)`` moved to the scan stamp under the constant velocity ``xi_per_s`` (6,)
+    [rad/s, m/s], GTSAM order, in the radar frame: ``p_stamp = Exp(xi dt_i) p_i``."""
+    R, t = _se3_exp_rows(points.dt_s[:, None] * np.asarray(xi_per_s, float)[None, :])
+    return np.einsum("nij,nj->ni", R, points.xyz) + t
+
+
+class KissRadarOdometry:
+    """KISS-ICP on radar scans, one scan after the other (``register`` is the online step)."""
+
+    def __init__(self, cfg: KissIcpConfig = KissIcpConfig()) -> None:
+        kiss_icp = require_kiss_icp()
+        self.cfg = cfg
+        settings = kiss_icp.config.KISSConfig()
+        settings.data.min_range = cfg.min_range_m
+        settings.data.max_range = cfg.max_range_m
+        settings.data.deskew = False  # done here, per azimuth, to the scan stamp (module doc)
+        settings.mapping.voxel_size = cfg.voxel_m
+        settings.mapping.max_points_per_voxel = cfg.max_points_per_voxel
+        settings.adaptive_threshold.initial_threshold = cfg.initial_threshold_m
+        settings.adaptive_threshold.min_motion_th = cfg.min_motion_m
+        settings.registration.max_num_threads = cfg.max_threads
+        self._settings = settings
+        self._make = kiss_icp.kiss_icp.KissICP
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the map and the motion: the next scan defines the origin."""
+        self._kiss = self._make(self._settings)
+        self._last_t_us: int | None = None
+        self._last_dt_s = 0.0
+
+    def register(self, scan: RadarScan) -> np.ndarray:
+        """Pose ``(4, 4)`` of ``scan``'s radar frame (at its stamp) in the first scan's frame.
+
+        Raises:
+            DataError: scan stamps do not increase.
+        """
+        if self._last_t_us is not None and scan.t_us <= self._last_t_us:
+            raise DataError(f"kiss-icp: radar scan stamps must increase, got {self._last_t_us} "
+                            f"then {scan.t_us} µs")
+        pts = scan_points(scan, self.cfg)
+        xyz = pts.xyz
+        if self.cfg.deskew and self._last_dt_s > 0:
+            # velocity of the last relative motion (KISS-ICP's own constant-velocity model)
+            xyz = deskew(pts, se3_log(self._kiss.last_delta) / self._last_dt_s)
+        self._kiss.register_frame(np.ascontiguousarray(xyz, np.float64), np.zeros(len(xyz)))
+        if self._last_t_us is not None:
+            self._last_dt_s = (scan.t_us - self._last_t_us) * 1e-6
+        self._last_t_us = scan.t_us
+        return np.array(self._kiss.last_pose, dtype=float)
+
+
+class FramePair(Protocol):
+    """What :func:`relative_poses` needs of an estimation frame (``hybrid.data.frames``): its scan
+    index ``k`` (scans k and k+1) and whether it follows a gap."""
+
+    index: int
+    follows_gap: bool
+
+
+def relative_poses(frames: Sequence[FramePair], load_scan: Callable[[int], RadarScan],
+                   cfg: KissIcpConfig = KissIcpConfig()) -> np.ndarray:
+    """``T_k_k1`` (N, 4, 4), pose of scan k+1's radar frame in scan k's, per frame.
+
+    ``load_scan(i)`` gives scan ``i``; each scan is registered once, in order. After a gap the
+    odometry restarts at the frame's first scan.
+    """
+    odom = KissRadarOdometry(cfg)
+    out = np.empty((len(frames), 4, 4))
+    poses: dict[int, np.ndarray] = {}
+    for n, f in enumerate(frames):
+        if f.follows_gap or f.index not in poses:
+            odom.reset()
+            poses = {f.index: odom.register(load_scan(f.index))}
+        poses[f.index + 1] = odom.register(load_scan(f.index + 1))
+        out[n] = inverse(poses[f.index]) @ poses[f.index + 1]
+        poses.pop(f.index)
+    return out
