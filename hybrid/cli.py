@@ -96,6 +96,7 @@ def cmd_run_sequence(args: argparse.Namespace) -> int:
         overrides=tuple(args.overrides),
         config_path=args.config,
         device=args.device,
+        rerun_path=args.rerun,
     )
     if args.json:
         _print_json(summary.metrics)
@@ -211,6 +212,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="add GNSS factors (applanix/gnss.csv, or derived from ground truth)")
     p.add_argument("--device", default=None, help="torch device (default: cuda if available)")
     p.add_argument("--json", action="store_true", help="print metrics.json instead of the table")
+    p.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd",
+                   help="also write a Rerun recording (radar with matches, camera, trajectories, "
+                        "covariance ellipsoids over time; needs the 'viewer' extra)")
     _add_config_args(p)
     p.set_defaults(func=cmd_run_sequence)
 

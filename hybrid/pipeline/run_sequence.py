@@ -8,10 +8,11 @@ Outputs in ``OUT/`` (each written atomically):
 format) and ``.tum``; ``trajectories/smoothed_cov.csv`` (t_us + row-major 6x6 marginal
 covariance, GTSAM order ``[rot_x, rot_y, rot_z, t_x, t_y, t_z]``, body frame);
 ``plots/trajectories.png``, ``segment_errors.png``, ``attention_masks.png``,
-``covariance_ellipses.png``.
+``covariance_ellipses.png``; with ``rerun_path``, a Rerun recording there (:mod:`hybrid.viewer`).
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import time
@@ -21,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from hybrid import viewer
 from hybrid.data.fileio import write_text_atomic
 from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import CheckpointError, DataError
@@ -101,8 +103,11 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
                  out_dir: str | Path = "out/run-sequence", mode: str = "batch",
                  use_gnss: bool = False, overrides: tuple[str, ...] = (),
                  config_path: str | Path | None = None, device: str | None = None,
-                 progress: bool = True) -> RunSummary:
-    """Run the network and the smoother on one sequence; evaluate, write, plot."""
+                 progress: bool = True, rerun_path: str | Path | None = None) -> RunSummary:
+    """Run the network and the smoother on one sequence; evaluate, write, plot (and, with
+    ``rerun_path``, record for the Rerun viewer)."""
+    if rerun_path is not None:
+        viewer.require_rerun()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     if checkpoint is None:
@@ -116,8 +121,9 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     seq = BoreasSequence(seq_path, cfg.data)
 
     t0 = time.perf_counter()
-    pred = predict_sequence(model, seq, cfg.data, dev, chunk=cfg.train.val_chunk,
-                            progress=progress)
+    with viewer.RadarMatchCapture(model) if rerun_path else contextlib.nullcontext() as capture:
+        pred = predict_sequence(model, seq, cfg.data, dev, chunk=cfg.train.val_chunk,
+                                progress=progress)
     net_seconds = time.perf_counter() - t0
     n_cam_missing = int((pred.flags[:, 0] < 0.5).sum())
     if n_cam_missing:
@@ -172,6 +178,9 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     files.append(plots.plot_covariance_ellipses(plot_dir / "covariance_ellipses.png", gt,
                                                 base.smoothed, res.cov_rot_trans,
                                                 res.T_w_b[:, :3, :3]))
+    if rerun_path is not None:
+        files.append(viewer.write_recording(rerun_path, *viewer.records_from_run(
+            seq, pred.frames, cfg.data, shown, capture, res), title=seq.name))
     table = (f"{seq.name} ({seq.weather}), {len(pred.frames)} frames, "
              f"{gt.path_length_m():.0f} m, mode {mode}\n\n" + format_comparison(metrics)
              + f"\n\nwritten to {out_dir}")
