@@ -10,7 +10,7 @@ radar scan, ``t1_us``, as seconds since the epoch) and the ``frame`` sequence ti
   ``radar/cartesian/pseudo_points`` (their matches in the second scan), and
   ``radar/cartesian/inlier_matches``: a line from each keypoint to its match for the matches the
   network's own SVD pose explains, ``|T_k_k1 pseudo - keypoint| <= inlier_radius_m``;
-* ``camera/image``: the frame's second camera image (when valid);
+* ``camera/image``: the frame's second camera image (when valid), JPEG-encoded;
 * ``world/<trajectory>/position``: each trajectory's position at that stamp [m, world frame], and
   ``world/<trajectory>/path`` (static): the whole trajectory as one line;
 * ``world/<trajectory>/covariance``: the ``n_sigma`` position ellipsoid of the marginal covariance
@@ -41,6 +41,7 @@ FRAME_TIMELINE = "frame"
 # (two 0.5 m cartesian pixels of the default grid).
 INLIER_RADIUS_M = 1.0
 ELLIPSE_N_SIGMA = 2.0
+CAMERA_JPEG_QUALITY = 90
 _COLOURS = {"ground truth": (20, 20, 20), "open loop": (230, 120, 20), "smoothed": (30, 90, 220),
             "smoothed + GNSS": (40, 170, 60)}
 
@@ -185,7 +186,9 @@ def _log_radar(rec, rr, f: RadarFrameRecord, inlier_radius_m: float) -> None:
         rec.log("radar/cartesian/inlier_matches",
                 rr.LineStrips2D(np.stack([kp[ok], ps[ok]], axis=1), colors=[(60, 220, 60)]))
     if f.camera_rgb is not None:
-        rec.log("camera/image", rr.Image(np.asarray(f.camera_rgb, np.uint8)))
+        # JPEG: the camera dominates the file size otherwise (~50 MB per 200 frames at 320x256)
+        rec.log("camera/image", rr.Image(np.asarray(f.camera_rgb, np.uint8)).compress(
+            jpeg_quality=CAMERA_JPEG_QUALITY))
 
 
 class RadarMatchCapture:
