@@ -8,15 +8,17 @@ Navtech radar it runs on a sparse point cloud made from each scan:
    ``min_power`` and range in ``[min_range_m, max_range_m]``, as radar-frame points
    ``(r cos a, r sin a, 0)`` with ``r = b * res + RADAR_RANGE_OFFSET_M`` (ARCHITECTURE.md), each
    carrying the stamp of its azimuth.
-2. :func:`deskew`: each azimuth has its own stamp, so under constant velocity every point is moved
-   to the scan stamp ``t_us``: the sensor pose at azimuth time ``t_i`` in the frame at ``t_us`` is
-   ``Exp(xi (t_i - t_us))``, ``xi`` the last relative motion per second, and the point seen then is
-   ``p_stamp = Exp(xi (t_i - t_us)) p``. KISS-ICP's own deskew is switched off: it rescales the
-   stamps of a cloud to [0, 1] and corrects to the cloud's last point, while here the pose must be
-   the one at the scan stamp (the stamp of the ground truth and of the other estimators).
-3. :meth:`KissRadarOdometry.register`: the package's ``KissICP.register_frame`` (voxelisation,
-   adaptive threshold, registration to the local map, map update) returns the pose of the scan in
-   the first scan's radar frame.
+2. Per-azimuth deskew, by the package: ``KissICP.register_frame(points, stamps)`` rescales the
+   stamps of a cloud to [0, 1] (first to last azimuth) and, under its constant-velocity model,
+   moves every point to the time of the last azimuth, ``p* = Exp((s_i - 1) log(dT)) p_i`` with
+   ``dT`` the last frame-to-frame motion. That assumes a cloud spans one frame period, as one
+   revolution of a 4 Hz Navtech does (399/400 of it).
+3. The registered pose is the one at the scan's last azimuth; :func:`pose_at_stamp` moves it back
+   to the scan stamp ``t_us`` (the stamp of the ground truth and of the other estimators) along
+   the velocity just estimated, ``T(t_us) = T(t_last) Exp(-(t_last - t_us) xi)``.
+
+Correcting to the last azimuth and then moving the pose, rather than deskewing to the scan stamp
+directly, is what measured better on simulated 400 m drives (``benchmarks/bench_kiss_icp.py``).
 
 :func:`relative_poses` gives ``T_k_k1`` (N, 4, 4) for estimation frames (consecutive scans); the
 odometry restarts after a frame that follows a gap (its local map would be stale).
@@ -31,7 +33,7 @@ import numpy as np
 from hybrid.constants import RADAR_RANGE_OFFSET_M
 from hybrid.data.radar import RadarScan
 from hybrid.errors import ConfigError, DataError
-from hybrid.geometry import inverse, se3_log
+from hybrid.geometry import inverse, se3_exp, se3_log
 
 INSTALL_HINT = "pip install 'raci-hybrid[kiss]' (or pip install kiss-icp)"
 
@@ -45,7 +47,7 @@ class KissIcpConfig:
     min_range_m: float = 2.5
     max_range_m: float = 68.0
     voxel_m: float = 0.75  # KISS-ICP mapping.voxel_size
-    deskew: bool = True  # per-azimuth motion compensation to the scan stamp
+    deskew: bool = True  # per-azimuth motion compensation (KISS-ICP's, module doc)
     max_points_per_voxel: int = 20  # KISS-ICP default
     initial_threshold_m: float = 2.0  # KISS-ICP default adaptive-threshold start
     min_motion_m: float = 0.1  # KISS-ICP default: smaller model deviations do not update sigma
@@ -105,32 +107,14 @@ def scan_points(scan: RadarScan, cfg: KissIcpConfig = KissIcpConfig()) -> ScanPo
     return ScanPoints(xyz, dt_s)
 
 
-def _se3_exp_rows(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Row-wise SE(3) exponential of tangents ``(N, 6)`` in GTSAM order ``[omega, v]``:
-    rotations ``(N, 3, 3)`` (Rodrigues) and translations ``(N, 3)`` (``J_l(omega) v``)."""
-    w, v = xi[:, :3], xi[:, 3:]
-    th = np.linalg.norm(w, axis=1)
-    small = th < 1e-9
-    ths = np.where(small, 1.0, th)
-    # Taylor limits at theta -> 0: a -> 1, b -> 1/2, c -> 1/6
-    a = np.where(small, 1.0, np.sin(ths) / ths)
-    b = np.where(small, 0.5, (1.0 - np.cos(ths)) / ths**2)
-    c = np.where(small, 1.0 / 6.0, (ths - np.sin(ths)) / ths**3)
-    W = np.zeros((len(xi), 3, 3))
-    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
-    W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
-    W2 = W @ W
-    eye = np.eye(3)[None]
-    R = eye + a[:, None, None] * W + b[:, None, None] * W2
-    J = eye + b[:, None, None] * W + c[:, None, None] * W2
-    return R, np.einsum("nij,nj->ni", J, v)
-
-
-def deskew(points: ScanPoints, xi_per_s: np.ndarray) -> np.ndarray:
-    """Points ``(N, 3)`` moved to the scan stamp under the constant velocity ``xi_per_s`` (6,)
-    [rad/s, m/s], GTSAM order, in the radar frame: ``p_stamp = Exp(xi dt_i) p_i``."""
-    R, t = _se3_exp_rows(points.dt_s[:, None] * np.asarray(xi_per_s, float)[None, :])
-    return np.einsum("nij,nj->ni", R, points.xyz) + t
+def pose_at_stamp(T_map_last: np.ndarray, last_delta: np.ndarray, frame_dt_s: float,
+                  lead_s: float) -> np.ndarray:
+    """Pose ``(4, 4)`` at ``lead_s`` [s] before the pose ``T_map_last``, under the constant
+    velocity of ``last_delta`` (the motion over the last ``frame_dt_s`` [s]):
+    ``T_map_last Exp(-lead_s log(last_delta) / frame_dt_s)``."""
+    if frame_dt_s <= 0 or lead_s == 0:
+        return np.asarray(T_map_last, float).copy()
+    return np.asarray(T_map_last, float) @ se3_exp(-lead_s * se3_log(last_delta) / frame_dt_s)
 
 
 class KissRadarOdometry:
@@ -142,7 +126,7 @@ class KissRadarOdometry:
         settings = kiss_icp.config.KISSConfig()
         settings.data.min_range = cfg.min_range_m
         settings.data.max_range = cfg.max_range_m
-        settings.data.deskew = False  # done here, per azimuth, to the scan stamp (module doc)
+        settings.data.deskew = cfg.deskew
         settings.mapping.voxel_size = cfg.voxel_m
         settings.mapping.max_points_per_voxel = cfg.max_points_per_voxel
         settings.adaptive_threshold.initial_threshold = cfg.initial_threshold_m
@@ -159,7 +143,8 @@ class KissRadarOdometry:
         self._last_dt_s = 0.0
 
     def register(self, scan: RadarScan) -> np.ndarray:
-        """Pose ``(4, 4)`` of ``scan``'s radar frame (at its stamp) in the first scan's frame.
+        """Pose ``(4, 4)`` of ``scan``'s radar frame at its stamp ``t_us``, in the radar frame of
+        the first scan (at its stamp).
 
         Raises:
             DataError: scan stamps do not increase.
@@ -168,15 +153,16 @@ class KissRadarOdometry:
             raise DataError(f"kiss-icp: radar scan stamps must increase, got {self._last_t_us} "
                             f"then {scan.t_us} µs")
         pts = scan_points(scan, self.cfg)
-        xyz = pts.xyz
-        if self.cfg.deskew and self._last_dt_s > 0:
-            # velocity of the last relative motion (KISS-ICP's own constant-velocity model)
-            xyz = deskew(pts, se3_log(self._kiss.last_delta) / self._last_dt_s)
-        self._kiss.register_frame(np.ascontiguousarray(xyz, np.float64), np.zeros(len(xyz)))
+        self._kiss.register_frame(np.ascontiguousarray(pts.xyz, np.float64), pts.dt_s)
         if self._last_t_us is not None:
             self._last_dt_s = (scan.t_us - self._last_t_us) * 1e-6
         self._last_t_us = scan.t_us
-        return np.array(self._kiss.last_pose, dtype=float)
+        T = np.array(self._kiss.last_pose, dtype=float)
+        if not self.cfg.deskew or len(pts.dt_s) == 0:
+            return T  # no deskew: the cloud is taken as seen at the stamp
+        # the deskewed cloud, and so the pose, is at the last azimuth's time (the first scan,
+        # with no motion known yet, is the origin as it is)
+        return pose_at_stamp(T, self._kiss.last_delta, self._last_dt_s, float(pts.dt_s.max()))
 
 
 class FramePair(Protocol):

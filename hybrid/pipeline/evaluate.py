@@ -47,7 +47,7 @@ log = logging.getLogger(__name__)
 TRAJECTORIES = ("open_loop", "smoothed", "smoothed_gnss")
 BASELINE_PREFIX = "baseline:"
 BASELINES = ("radar-icp", "kiss-icp", "mean-motion", "imu")
-# Fixed 1-sigma of the ICP baseline's relative poses [t(3) m, r(3) rad] for the smoother:
+# Fixed 1-sigma of the ICP baselines' relative poses (radar-icp, kiss-icp) [t(3) m, r(3) rad]:
 # the tolerance its tests state for clear weather (0.3 m, 0.5 deg), z/roll/pitch unobserved.
 ICP_SIGMAS = np.array([0.3, 0.3, 0.5, np.radians(1.0), np.radians(1.0), np.radians(0.5)])
 

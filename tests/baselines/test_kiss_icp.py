@@ -10,11 +10,11 @@ import pytest
 
 pytest.importorskip("kiss_icp")
 
-from hybrid.baselines.kiss_icp import KissIcpConfig, ScanPoints, deskew, require_kiss_icp, scan_points
+from hybrid.baselines.kiss_icp import KissIcpConfig, pose_at_stamp, require_kiss_icp, scan_points
 from hybrid.constants import RADAR_RANGE_OFFSET_M
 from hybrid.data.radar import RadarScan
 from hybrid.errors import ConfigError
-from hybrid.geometry import se3_exp
+from hybrid.geometry import se3_exp, se3_log
 
 
 def _scan(power: np.ndarray, res_m: float = 0.25) -> RadarScan:
@@ -48,19 +48,29 @@ def test_scan_points_keeps_k_strongest_above_threshold_in_range_gate():
     np.testing.assert_allclose(sorted(pts.dt_s), sorted((scan.azimuth_t_us[rows] - scan.t_us) * 1e-6))
 
 
-def test_deskew_moves_every_point_to_the_scan_stamp():
-    """A static scene seen while moving at constant velocity: deskewed points equal the scene in
-    the sensor frame at the scan stamp, point by point (GTSAM-order tangent, exact exponential)."""
-    rng = np.random.default_rng(3)
-    xi = np.array([0.0, 0.0, 0.4, 8.0, -0.5, 0.0])  # 0.4 rad/s yaw, 8 m/s forward [rad/s, m/s]
-    scene = np.c_[rng.uniform(-40, 40, (50, 2)), np.zeros(50)]  # in the frame at the stamp
-    dt_s = rng.uniform(-0.125, 0.125, 50)
-    seen = np.empty_like(scene)
-    for i, (p, dt) in enumerate(zip(scene, dt_s)):
-        T = se3_exp(xi * dt)  # sensor pose at the azimuth's time in the stamp frame
-        seen[i] = T[:3, :3].T @ (p - T[:3, 3])
-    np.testing.assert_allclose(deskew(ScanPoints(seen, dt_s), xi), scene, atol=1e-9)
-    assert np.abs(seen - scene).max() > 0.5  # the skew being corrected is not negligible
+def test_package_deskew_corrects_to_the_last_stamp():
+    """The convention :class:`KissRadarOdometry` relies on: kiss-icp rescales a cloud's stamps to
+    [0, 1] and moves each point by ``Exp((s - 1) log(dT))``, i.e. to the time of the last point."""
+    from kiss_icp.preprocess import Preprocessor
+
+    delta = se3_exp(np.array([0.0, 0.0, 0.1, 2.0, 0.3, 0.0]))  # one frame's motion
+    p = np.array([[10.0, 5.0, 0.0]] * 3)
+    stamps = np.array([-0.125, 0.0, 0.124])  # s = 0, ~0.5, 1
+    out = Preprocessor(max_range=100.0, min_range=0.0, deskew=True, max_num_threads=1).preprocess(
+        p, stamps, delta)
+    for point, t in zip(out, stamps):
+        s = (t - stamps[0]) / (stamps[-1] - stamps[0])
+        T = se3_exp((s - 1.0) * se3_log(delta))
+        np.testing.assert_allclose(point, T[:3, :3] @ p[0] + T[:3, 3], atol=1e-9)
+
+
+def test_pose_at_stamp_moves_back_along_constant_velocity():
+    xi = np.array([0.01, -0.02, 0.3, 9.0, 0.5, 0.1])  # [rad/s, m/s]
+    T_at = lambda t: se3_exp(xi * t)  # a constant-velocity trajectory
+    T_last, dt, lead = T_at(1.1), 0.25, 0.1249
+    delta = np.linalg.inv(T_at(1.1 - dt)) @ T_last
+    np.testing.assert_allclose(pose_at_stamp(T_last, delta, dt, lead), T_at(1.1 - lead), atol=1e-12)
+    np.testing.assert_array_equal(pose_at_stamp(T_last, delta, 0.0, lead), T_last)  # no motion yet
 
 
 def test_missing_package_is_one_config_error(monkeypatch):
