@@ -8,6 +8,8 @@ estimation frame, and the script prints
   segments the drive holds) and ATE [m], computed exactly as ``hybrid evaluate``'s open-loop row;
 * radar frames per second on one process, PNG decoding and point extraction included.
 
+With ``--no-deskew-row`` a third row runs KISS-ICP without the per-azimuth deskew.
+
     OMP_NUM_THREADS=1 python benchmarks/bench_kiss_icp.py --simulate procedural:400 \\
         --weather sunny snow [--seed 21] [--keep DIR]
     OMP_NUM_THREADS=1 python benchmarks/bench_kiss_icp.py SEQ [SEQ ...]
@@ -21,19 +23,34 @@ import time
 import warnings
 from pathlib import Path
 
+from hybrid.baselines import kiss_icp
 from hybrid.config import load_config
 from hybrid.data.sequence import BoreasSequence
-from hybrid.pipeline.evaluate import _icp_relative_poses, _kiss_relative_poses
+from hybrid.pipeline.evaluate import ICP_SIGMAS, _icp_relative_poses, _kiss_relative_poses
+from hybrid.pipeline.sources import RelativePoses
 from hybrid.pipeline.smoothing import trajectory_metrics, truth_and_open_loop
 
 BASELINES = {"kiss-icp": _kiss_relative_poses, "radar-icp": _icp_relative_poses}
 
 
-def bench_sequence(path: Path) -> list[dict]:
+def _kiss_without_deskew(seq: BoreasSequence, cfg) -> RelativePoses:
+    import numpy as np
+
+    from hybrid.data.frames import build_frames
+    from hybrid.geometry import pose_to_vec
+
+    frames = build_frames(seq, cfg.data)
+    T = kiss_icp.relative_poses(frames, seq.load_radar, kiss_icp.KissIcpConfig(deskew=False))
+    return RelativePoses(frames=frames, pose=np.array([pose_to_vec(t) for t in T]).reshape(-1, 6),
+                         cov=np.tile(np.diag(ICP_SIGMAS**2), (len(frames), 1, 1)), masks={})
+
+
+def bench_sequence(path: Path, no_deskew_row: bool = False) -> list[dict]:
     cfg = load_config(None)
     seq = BoreasSequence(path, cfg.data)
     rows = []
-    for name, fn in BASELINES.items():
+    runs = dict(BASELINES, **({"kiss-icp (no deskew)": _kiss_without_deskew} if no_deskew_row else {}))
+    for name, fn in runs.items():
         t = time.perf_counter()
         rel = fn(seq, cfg)
         wall_s = time.perf_counter() - t
@@ -54,6 +71,8 @@ def main() -> None:
     ap.add_argument("--weather", nargs="+", default=["sunny"], help="weathers to simulate")
     ap.add_argument("--seed", type=int, default=21, help="first seed (one per weather)")
     ap.add_argument("--keep", type=Path, default=None, help="simulate into DIR and keep it")
+    ap.add_argument("--no-deskew-row", action="store_true",
+                    help="also run KISS-ICP without the per-azimuth deskew")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
     paths = list(args.sequences)
@@ -68,11 +87,11 @@ def main() -> None:
             paths.append(simulate_sequence(root, args.simulate, weather, args.seed + i, sim_cfg))
     if not paths:
         ap.error("give sequence folders or --simulate SPEC")
-    print(f"{'sequence':42s} {'baseline':10s} {'frames':>6s} {'length m':>8s} {'t_err %':>8s} "
+    print(f"{'sequence':42s} {'baseline':20s} {'frames':>6s} {'length m':>8s} {'t_err %':>8s} "
           f"{'r_err °/100m':>12s} {'ATE m':>7s} {'frames/s':>8s}")
     for path in paths:
-        for r in bench_sequence(path):
-            print(f"{r['sequence']:42s} {r['baseline']:10s} {r['frames']:6d} {r['length_m']:8.1f} "
+        for r in bench_sequence(path, args.no_deskew_row):
+            print(f"{r['sequence']:42s} {r['baseline']:20s} {r['frames']:6d} {r['length_m']:8.1f} "
                   f"{r['t_err_pct']:8.2f} {r['r_err_deg_per_100m']:12.3f} {r['ate_m']:7.2f} "
                   f"{r['frames_per_s']:8.1f}", flush=True)
     if tmp is not None:

@@ -17,9 +17,6 @@ Navtech radar it runs on a sparse point cloud made from each scan:
    to the scan stamp ``t_us`` (the stamp of the ground truth and of the other estimators) along
    the velocity just estimated, ``T(t_us) = T(t_last) Exp(-(t_last - t_us) xi)``.
 
-Correcting to the last azimuth and then moving the pose, rather than deskewing to the scan stamp
-directly, is what measured better on simulated 400 m drives (``benchmarks/bench_kiss_icp.py``).
-
 :func:`relative_poses` gives ``T_k_k1`` (N, 4, 4) for estimation frames (consecutive scans); the
 odometry restarts after a frame that follows a gap (its local map would be stale).
 """
