@@ -146,6 +146,7 @@ def write_recording(path: str | Path, radar_frames: Sequence[RadarFrameRecord],
             events.append((int(t), "trajectory", (name, tr, j)))
     frame_of_stamp = {int(f.t_us): i for i, f in enumerate(radar_frames)}
     for t_us, kind, item in sorted(events, key=lambda e: (e[0], e[1])):
+        rec.reset_time()  # a state stamp that ends no frame has no frame index
         rec.set_time(TIMELINE, timestamp=t_us * 1e-6)
         if t_us in frame_of_stamp:
             rec.set_time(FRAME_TIMELINE, sequence=frame_of_stamp[t_us])

@@ -86,6 +86,11 @@ def test_write_recording_round_trip(tmp_path):
                                           np.tile(np.diag([4.0, 1.0, 0.25]), (4, 1, 1)))}
     ents = _read_back(write_recording(tmp_path / "r.rrd", frames, trajs))
     assert ents["/radar/cartesian"][0] == 3 and ents["/camera/image"][0] == 2
+    # logged at the radar stamps (seconds since the epoch) and the frame index
+    stamps_ns = sorted(v for b in ents["/radar/cartesian"][1]
+                       for v in b.column("radar_time").cast("int64").to_pylist())
+    assert stamps_ns == [f.t_us * 1000 for f in frames]
+    assert sorted(_column(ents["/radar/cartesian"][1], "frame")) == [0, 1, 2]
     assert ents["/radar/cartesian/keypoints"][0] == 3
     strips = _column(ents["/radar/cartesian/inlier_matches"][1], "LineStrips2D:strips")
     assert len(strips) == 3 and all(len(s) == 2 for s in strips)  # the outlier is not drawn
