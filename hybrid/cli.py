@@ -123,6 +123,7 @@ def cmd_run_sequence(args: argparse.Namespace) -> int:
         config_path=args.config,
         device=args.device,
         initial_pose=args.initial_pose,
+        rerun_path=args.rerun,
     )
     if args.odometry_bag is not None:
         from hybrid.data.calib import read_calibration
@@ -282,6 +283,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default=None, help="torch device (default: cuda if available)")
     _add_initial_pose_arg(p)
     p.add_argument("--json", action="store_true", help="print metrics.json instead of the table")
+    p.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd",
+                   help="also write a Rerun recording (radar with matches, camera, trajectories, "
+                        "covariance ellipsoids over time; needs the 'viewer' extra)")
     _add_config_args(p)
     p.set_defaults(func=cmd_run_sequence)
 

@@ -12,10 +12,11 @@ each protocol scores), each with its ground truth under ``gt/`` of the same fold
 (:meth:`~hybrid.metrics.OdometryResult.write_trajectories`); ``trajectories/smoothed_cov.csv`` (t_us + row-major 6x6 marginal
 covariance, GTSAM order ``[rot_x, rot_y, rot_z, t_x, t_y, t_z]``, body frame);
 ``plots/trajectories.png``, ``segment_errors.png``, ``attention_masks.png``,
-``covariance_ellipses.png``.
+``covariance_ellipses.png``; with ``rerun_path``, a Rerun recording there (:mod:`hybrid.viewer`).
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 from dataclasses import dataclass, field
@@ -24,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from hybrid import viewer
 from hybrid.checkpoint import load_model
 from hybrid.constants import US_PER_S
 from hybrid.data.fileio import write_text_atomic
@@ -93,9 +95,10 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
                  out_dir: str | Path = "out/run-sequence", mode: str = "batch",
                  use_gnss: bool = False, overrides: tuple[str, ...] = (),
                  config_path: str | Path | None = None, device: str | None = None,
-                 progress: bool = True, initial_pose: str | None = None) -> RunSummary:
+                 progress: bool = True, initial_pose: str | None = None,
+                 rerun_path: str | Path | None = None) -> RunSummary:
     """Replay one sequence through the engine (network, bridge, graph); smooth; evaluate where
-    ground truth exists; write, plot.
+    ground truth exists; write, plot (and, with ``rerun_path``, record for the Rerun viewer).
 
     ``initial_pose``: the first body pose (:func:`hybrid.pipeline.initial_pose.initial_pose`:
     ``identity`` by default, ``gnss``, or 12 numbers). Without ground truth the trajectories are
@@ -104,6 +107,8 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     from hybrid.configio import to_yaml
     from hybrid.pipeline.replay import anchor_to_ground_truth, estimate_sequence
 
+    if rerun_path is not None:
+        viewer.require_rerun()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     if checkpoint is None:
@@ -116,7 +121,8 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     seq_path = Path(sequence) if sequence is not None else default_sequence(out_dir)
     seq = BoreasSequence(seq_path, cfg.data)
 
-    est = estimate_sequence(seq, model, cfg, mode, use_gnss, initial_pose, dev, progress)
+    with viewer.RadarMatchCapture(model) if rerun_path else contextlib.nullcontext() as capture:
+        est = estimate_sequence(seq, model, cfg, mode, use_gnss, initial_pose, dev, progress)
     rp = est.replay
     rel = rp.rel
     n_frames = len(rel.frames)
@@ -192,6 +198,9 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     else:
         body = NO_GT
         length = est.open_loop.path_length_m()
+    if rerun_path is not None:
+        files.append(viewer.write_recording(rerun_path, *viewer.records_from_run(
+            seq, rel.frames, cfg.data, shown, capture, base.result), title=seq.name))
     table = (f"{seq.name} ({seq.weather}), {n_frames} frames, {length:.0f} m, mode {mode}\n\n"
              + body + f"\n\nwritten to {out_dir}")
     return RunSummary(metrics=metrics, table=table, out_dir=out_dir, files=files)
