@@ -77,6 +77,14 @@ class GraphConfig:
     gnss_lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # antenna in body frame [m]
     gnss_attach: GnssAttach = GnssAttach.INTERPOLATED  # fixes rarely coincide with radar stamps
     gnss_max_offset_s: float = 0.05  # [s] nearest_state: farther fixes are skipped (logged)
+    # Innovation gate (graphs/gnss_gate.py): a fix whose squared Mahalanobis distance from the
+    # predicted antenna position exceeds this is rejected; 0 disables the gate. 21.1 is the
+    # 99.99 % point of chi-square with 3 degrees of freedom: generous, since the predicted
+    # covariance comes from learned odometry covariances that are never exact (a drive with a
+    # 1 deg/frame yaw bias the covariance does not know gave one good fix at d2 = 19.6), yet a
+    # 50 m outlier of a 1.5 m receiver is at d2 ~ 1000 and a 10 m one at ~ 40.
+    gnss_gate_chi2: float = 21.1
+    gnss_gate_max_consecutive: int = 10  # after this many rejections in a row, accept the next
 
     # --- learned (relative-pose) factors ---
     robust_kernel: RobustKernel = RobustKernel.NONE
@@ -144,6 +152,7 @@ class GraphConfig:
             "isam2_relinearize_threshold": self.isam2_relinearize_threshold,
             "fixed_lag_s": self.fixed_lag_s,
             "batch_init_lag_s": self.batch_init_lag_s,
+            "gnss_gate_chi2": self.gnss_gate_chi2,
         }
         for name, value in non_negative.items():
             if not (math.isfinite(value) and value >= 0.0):
@@ -157,6 +166,9 @@ class GraphConfig:
         for name in ("lm_max_iterations", "isam2_relinearize_skip"):
             if getattr(self, name) < 1:
                 raise ValueError(f"graph.{name}: expected an integer >= 1, got {getattr(self, name)}")
+        if self.gnss_gate_max_consecutive < 0:
+            raise ValueError(f"graph.gnss_gate_max_consecutive: expected an integer >= 0, "
+                             f"got {self.gnss_gate_max_consecutive}")
         if self.isam2_extra_updates < 0:
             raise ValueError(f"graph.isam2_extra_updates: expected an integer >= 0, "
                              f"got {self.isam2_extra_updates}")

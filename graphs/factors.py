@@ -184,13 +184,15 @@ def _gnss_noise(pos_name: str, pos_enu: np.ndarray,
 
 
 def add_gnss(graph: gtsam.NonlinearFactorGraph, k: int, pos_enu: np.ndarray, sigma_m: np.ndarray,
-             lever_arm_b: Optional[np.ndarray] = None) -> None:
+             lever_arm_b: Optional[np.ndarray] = None, kernel: RobustKernel = RobustKernel.NONE,
+             k_sigma: float = 1.345) -> None:
     """GNSS antenna position (3,) [m] on ``X(k)``; ``lever_arm_b`` (3,) [m] antenna in body frame.
 
     ``GPSFactorArm`` predicts ``t_w_b + R_w_b @ lever_arm_b``; with a zero arm the plain
-    ``GPSFactor`` (``t_w_b``) is used.
+    ``GPSFactor`` (``t_w_b``) is used. ``kernel`` (width ``k_sigma``) bounds an outlier's pull.
     """
     pos_enu, noise = _gnss_noise(f"GNSS on X({k}) pos_enu [m]", pos_enu, sigma_m)
+    noise = robust(noise, kernel, k_sigma)
     arm = np.zeros(3) if lever_arm_b is None else np.asarray(lever_arm_b, dtype=float)
     check_shape("GNSS lever arm [m]", arm, (3,))
     if np.any(arm != 0.0):
@@ -201,7 +203,8 @@ def add_gnss(graph: gtsam.NonlinearFactorGraph, k: int, pos_enu: np.ndarray, sig
 
 def add_gnss_interpolated(graph: gtsam.NonlinearFactorGraph, i: int, j: int, alpha: float,
                           pos_enu: np.ndarray, sigma_m: np.ndarray,
-                          lever_arm_b: Optional[np.ndarray] = None) -> None:
+                          lever_arm_b: Optional[np.ndarray] = None,
+                          kernel: RobustKernel = RobustKernel.NONE, k_sigma: float = 1.345) -> None:
     """GNSS fix taken at fraction ``alpha`` in [0, 1] of the way from state i to state j.
 
     Predicted antenna position ``(1 - a) t_i + a t_j + R_n @ arm`` with ``R_n`` the rotation of
@@ -212,6 +215,7 @@ def add_gnss_interpolated(graph: gtsam.NonlinearFactorGraph, i: int, j: int, alp
     if not 0.0 <= alpha <= 1.0:
         raise ValueError(f"GNSS between X({i})-X({j}): expected alpha in [0, 1], got {alpha}")
     pos_enu, noise = _gnss_noise(f"GNSS between X({i})-X({j}) pos_enu [m]", pos_enu, sigma_m)
+    noise = robust(noise, kernel, k_sigma)
     arm = np.zeros(3) if lever_arm_b is None else np.asarray(lever_arm_b, dtype=float)
     check_shape("GNSS lever arm [m]", arm, (3,))
     arm_hat = np.array([[0.0, -arm[2], arm[1]], [arm[2], 0.0, -arm[0]], [-arm[1], arm[0], 0.0]])

@@ -24,7 +24,8 @@ import numpy as np
 from gtsam.symbol_shorthand import B, E, V, X
 
 from graphs import factors
-from graphs.config import BatchInit, GnssAttach, GraphConfig, SolverKind
+from graphs.config import BatchInit, GnssAttach, GraphConfig, RobustKernel, SolverKind
+from graphs.gnss_gate import GnssGate, antenna_prediction
 from graphs.imu import US_PER_S, make_bias, make_preintegration_params, preintegrate
 from graphs.types import (GnssFix, ImuSamples, RelativePoseMeasurement, SmootherResult, StateEstimate,
                           check_finite, check_increasing, check_pose, check_shape)
@@ -71,8 +72,41 @@ def _gnss_sigma(fix: GnssFix, cfg: GraphConfig) -> np.ndarray:
     return fix.sigma_m if cfg.gnss_sigma_m is None else np.full(3, cfg.gnss_sigma_m)
 
 
+def _gnss_prediction(fix: GnssFix, T_w_i: np.ndarray, T_w_j: np.ndarray, t_i_us: int, t_j_us: int,
+                     cov_rot_trans: np.ndarray, cfg: GraphConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The antenna position the graph predicts at ``fix.t_us`` between states i and j (as
+    :func:`_attach_gnss` attaches the fix) and its (3, 3) covariance from ``cov_rot_trans``."""
+    if cfg.gnss_attach is GnssAttach.INTERPOLATED and t_j_us > t_i_us:
+        alpha = (fix.t_us - t_i_us) / (t_j_us - t_i_us)
+    else:  # nearest state
+        alpha = 0.0 if fix.t_us - t_i_us <= t_j_us - fix.t_us else 1.0
+    T_n = T_w_j if alpha >= 0.5 else T_w_i
+    pos, cov = antenna_prediction(T_n, cov_rot_trans, np.asarray(cfg.gnss_lever_arm_m, dtype=float))
+    return pos + (1.0 - alpha) * T_w_i[:3, 3] + alpha * T_w_j[:3, 3] - T_n[:3, 3], cov
+
+
+def _gate_gnss_posterior(gnss: Sequence[GnssFix], t_us: np.ndarray, result: SmootherResult,
+                         cfg: GraphConfig) -> tuple[list[GnssFix], GnssGate]:
+    """Gate each fix against a solved trajectory and its marginals (the batch route that has
+    no ISAM2 pass to predict from)."""
+    gate = GnssGate(cfg.gnss_gate_chi2, cfg.gnss_gate_max_consecutive)
+    kept = []
+    for fix in sorted(gnss, key=lambda f: f.t_us):
+        if t_us.size == 1:
+            i, j = 0, 0
+        else:
+            i = min(max(int(np.searchsorted(t_us, fix.t_us, side="right")) - 1, 0), t_us.size - 2)
+            j = i + 1
+        cov = result.cov_rot_trans[j]
+        pos, P = _gnss_prediction(fix, result.T_w_b[i], result.T_w_b[j], int(t_us[i]), int(t_us[j]),
+                                  cov if np.all(np.isfinite(cov)) else np.zeros((6, 6)), cfg)
+        if gate.test(fix, pos, P, _gnss_sigma(fix, cfg)):
+            kept.append(fix)
+    return kept, gate
+
+
 def _attach_gnss(graph: gtsam.NonlinearFactorGraph, fix: GnssFix, i: int, t_i_us: int,
-                 t_j_us: int, cfg: GraphConfig) -> bool:
+                 t_j_us: int, cfg: GraphConfig, kernel: RobustKernel = RobustKernel.NONE) -> bool:
     """Attach ``fix`` (with ``t_i_us <= fix.t_us <= t_j_us``) to state i, j = i + 1 or both.
 
     Returns False (and logs) when ``nearest_state`` finds no state within ``gnss_max_offset_s``.
@@ -81,7 +115,7 @@ def _attach_gnss(graph: gtsam.NonlinearFactorGraph, fix: GnssFix, i: int, t_i_us
     sigma = _gnss_sigma(fix, cfg)
     if cfg.gnss_attach is GnssAttach.INTERPOLATED and t_j_us > t_i_us:
         alpha = (fix.t_us - t_i_us) / (t_j_us - t_i_us)
-        factors.add_gnss_interpolated(graph, i, i + 1, alpha, fix.pos_enu, sigma, arm)
+        factors.add_gnss_interpolated(graph, i, i + 1, alpha, fix.pos_enu, sigma, arm, kernel)
         return True
     before_us, after_us = fix.t_us - t_i_us, t_j_us - fix.t_us
     k, dt_us = (i, before_us) if before_us <= after_us else (i + 1, after_us)
@@ -89,7 +123,7 @@ def _attach_gnss(graph: gtsam.NonlinearFactorGraph, fix: GnssFix, i: int, t_i_us
         logger.debug("GNSS fix at t=%d us is %.3f s from the nearest state (max %.3f s): skipped",
                        fix.t_us, dt_us / US_PER_S, cfg.gnss_max_offset_s)
         return False
-    factors.add_gnss(graph, k, fix.pos_enu, sigma, arm)
+    factors.add_gnss(graph, k, fix.pos_enu, sigma, arm, kernel)
     return True
 
 
@@ -232,7 +266,8 @@ def _match_relative(t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasuremen
 
 def build_graph(t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement], imu: Optional[ImuSamples],
                 gnss: Sequence[GnssFix], init: InitialState, cfg: GraphConfig,
-                gravity_mps2: float) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
+                gravity_mps2: float, gnss_kernel: RobustKernel = RobustKernel.NONE
+                ) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
     """The whole-sequence graph and its initial values.
 
     Args:
@@ -240,6 +275,7 @@ def build_graph(t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement], 
         rel_poses: relative poses, matched to states by index or by stamp.
         imu: body-frame IMU samples covering the sequence, or None (poses only).
         gnss: fixes; those outside ``[t_us[0], t_us[-1]]`` are skipped.
+        gnss_kernel: M-estimator on the GNSS factors (the batch posterior gate's first solve).
     Raises:
         ValueError: inconsistent stamps, a state with neither relative pose nor IMU, bad values.
     """
@@ -301,9 +337,10 @@ def build_graph(t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement], 
             continue
         i = min(max(int(np.searchsorted(t_us, fix.t_us, side="right")) - 1, 0), t_us.size - 2)
         if t_us.size == 1:
-            factors.add_gnss(graph, 0, fix.pos_enu, _gnss_sigma(fix, cfg), np.asarray(cfg.gnss_lever_arm_m))
+            factors.add_gnss(graph, 0, fix.pos_enu, _gnss_sigma(fix, cfg), np.asarray(cfg.gnss_lever_arm_m),
+                             gnss_kernel)
         else:
-            _attach_gnss(graph, fix, i, int(t_us[i]), int(t_us[i + 1]), cfg)
+            _attach_gnss(graph, fix, i, int(t_us[i]), int(t_us[i + 1]), cfg, gnss_kernel)
     return graph, values
 
 
@@ -369,27 +406,48 @@ class BatchSmoother:
               imu: Optional[ImuSamples], gnss: Sequence[GnssFix], init: InitialState) -> SmootherResult:
         """Build, optimise and report; see :func:`build_graph` for the arguments."""
         graph, values = build_graph(t_us, rel_poses, imu, gnss, init, self.cfg, self.gravity_mps2)
+        kept, n_rejected = None, 0  # GNSS fixes the ISAM2 pass's innovation gate let through
         if self.cfg.batch_init is BatchInit.INCREMENTAL:
-            values = self._incremental_start(t_us, rel_poses, imu, gnss, init, values)
+            values, kept, n_rejected = self._incremental_start(t_us, rel_poses, imu, gnss, init, values)
+        gate = GnssGate(self.cfg.gnss_gate_chi2, self.cfg.gnss_gate_max_consecutive)
+        posterior_gate = kept is None and len(gnss) > 0 and gate.enabled
+        if n_rejected:  # the same variables, fewer GNSS factors
+            graph, _ = build_graph(t_us, rel_poses, imu, kept, init, self.cfg, self.gravity_mps2)
+        elif posterior_gate:  # a first solve whose GNSS factors an outlier cannot drag far
+            graph, _ = build_graph(t_us, rel_poses, imu, gnss, init, self.cfg, self.gravity_mps2,
+                                   gnss_kernel=RobustKernel.HUBER)
         result = solve_batch(graph, values, self.cfg)
         t_us = _state_stamps(t_us)
-        cov = marginal_pose_covariances(graph, result, t_us.size) if self.cfg.compute_covariances else None
-        return result_from_values(t_us, result, imu is not None, cov)
+        need_cov = self.cfg.compute_covariances or posterior_gate
+        cov = marginal_pose_covariances(graph, result, t_us.size) if need_cov else None
+        out = result_from_values(t_us, result, imu is not None, cov)
+        if posterior_gate:
+            # No ISAM2 pass predicted the fixes: gate them against this solution, solve again.
+            kept, gate = _gate_gnss_posterior(gnss, t_us, out, self.cfg)
+            graph, _ = build_graph(t_us, rel_poses, imu, kept, init, self.cfg, self.gravity_mps2)
+            result = solve_batch(graph, result, self.cfg)
+            cov = marginal_pose_covariances(graph, result, t_us.size) if self.cfg.compute_covariances else None
+            out = result_from_values(t_us, result, imu is not None, cov)
+            gate.log_summary()
+            n_rejected = gate.n_rejected
+        return dataclasses.replace(out, gnss_rejected=n_rejected)
 
     def _incremental_start(self, t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement],
                            imu: Optional[ImuSamples], gnss: Sequence[GnssFix], init: InitialState,
-                           composed: gtsam.Values) -> gtsam.Values:
-        """Initial values from an ISAM2 pass over the same measurements; ``composed`` (the
-        open-loop start of :func:`build_graph`) where the incremental route cannot run."""
+                           composed: gtsam.Values) -> tuple[gtsam.Values, Optional[list[GnssFix]], int]:
+        """Initial values from an ISAM2 pass over the same measurements, the GNSS fixes its
+        innovation gate accepted and the number it rejected; ``composed`` (the open-loop start
+        of :func:`build_graph`), None and 0 where the incremental route cannot run."""
         t_us = _state_stamps(t_us)
         rel_by_ij = _match_relative(t_us, rel_poses)
         if any(j != i + 1 for (i, j) in rel_by_ij):
             logger.info("batch_init=incremental: relative poses skip states; starting LM from the "
                         "composed relative poses")
-            return composed
+            return composed, None, 0
         cfg = dataclasses.replace(self.cfg, solver=SolverKind.INCREMENTAL,
                                   fixed_lag_s=self.cfg.batch_init_lag_s, compute_covariances=False)
-        start = run_smoother(t_us, rel_poses, imu, gnss, init, cfg, self.gravity_mps2)
+        kept: list[GnssFix] = []
+        start = run_smoother(t_us, rel_poses, imu, gnss, init, cfg, self.gravity_mps2, accepted=kept)
         values = gtsam.Values()
         for k in range(t_us.size):
             values.insert(X(k), gtsam.Pose3(start.T_w_b[k]))
@@ -405,7 +463,7 @@ class BatchSmoother:
         if values.size() != composed.size():  # same variables as the graph, or LM cannot start
             raise ValueError(f"batch_init=incremental: {values.size()} initial values for a graph "
                              f"with {composed.size()} variables")
-        return values
+        return values, kept, start.gnss_rejected
 
 
 # ----------------------------------------------------------------------------------------------
@@ -442,6 +500,8 @@ class IncrementalSmoother:
         self._bias: list[np.ndarray] = [init.bias]
         self._cov: list[np.ndarray] = [np.full((6, 6), np.nan)]
         self._errors = CorrelatedErrors(cfg) if cfg.learned_error_correlation > 0 else None
+        self.gnss_gate = GnssGate(cfg.gnss_gate_chi2, cfg.gnss_gate_max_consecutive)
+        self.gnss_accepted: list[GnssFix] = []  # the fixes in the graph, in order
         graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
         _add_first_state(graph, values, init, cfg, self.use_imu)
         self._update(graph, values, 0)
@@ -506,7 +566,8 @@ class IncrementalSmoother:
             t_us: stamp [us] of the new state, after the latest state's.
             rel_pose: relative pose latest -> new (body frame), or None (IMU-only propagation).
             imu: samples covering [latest, t_us] (more is fine), or None.
-            gnss_fixes: fixes with stamps in [latest, t_us].
+            gnss_fixes: fixes with stamps in [latest, t_us]; each is first tested against the
+                state predicted without it (``gnss_gate``, :mod:`graphs.gnss_gate`).
         Returns:
             The new state's estimate and marginal pose covariance.
         Raises:
@@ -545,14 +606,27 @@ class IncrementalSmoother:
         if self.use_imu:
             values.insert(V(j), vel_w_j)
             values.insert(B(j), bias_i)
-        for fix in gnss_fixes:
-            _attach_gnss(graph, fix, i, t_i, t_us, self.cfg)
         self._t_us.append(t_us)
         self._T.append(T_w_j)
         self._vel.append(vel_w_j)
         self._bias.append(self._bias[i].copy())
         self._cov.append(np.full((6, 6), np.nan))
-        self._update(graph, values, j)
+        gated = bool(gnss_fixes) and self.gnss_gate.enabled
+        if gated:
+            # Predict state j without the fixes, test each against it, then add the accepted.
+            self._update(graph, values, j)
+            P_j = self._backend.marginalCovariance(X(j))
+            kept = [f for f in gnss_fixes
+                    if self.gnss_gate.test(f, *_gnss_prediction(f, self._T[i], self._T[j], t_i, t_us, P_j,
+                                                                self.cfg), _gnss_sigma(f, self.cfg))]
+            graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+        else:
+            kept = list(gnss_fixes)
+        for fix in kept:
+            if _attach_gnss(graph, fix, i, t_i, t_us, self.cfg):
+                self.gnss_accepted.append(fix)
+        if not gated or graph.size():
+            self._update(graph, values, j)
         return self._estimate(j)
 
     def result(self) -> SmootherResult:
@@ -571,11 +645,12 @@ class IncrementalSmoother:
 
 def run_smoother(t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement], imu: Optional[ImuSamples],
                  gnss: Sequence[GnssFix], init: InitialState, cfg: GraphConfig,
-                 gravity_mps2: float) -> SmootherResult:
+                 gravity_mps2: float, accepted: Optional[list[GnssFix]] = None) -> SmootherResult:
     """Smooth a whole sequence with the solver chosen by ``cfg.solver``.
 
     The incremental route feeds the states in order; its relative poses must join consecutive
-    states (a missing one means IMU-only propagation for that interval).
+    states (a missing one means IMU-only propagation for that interval). ``accepted`` (a list)
+    receives the GNSS fixes the incremental route's gate let into the graph.
     """
     if cfg.solver is SolverKind.BATCH:
         return BatchSmoother(cfg, gravity_mps2).solve(t_us, rel_poses, imu, gnss, init)
@@ -593,4 +668,7 @@ def run_smoother(t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement],
         lo = int(np.searchsorted(fix_t, t_us[j - 1], side="left" if j == 1 else "right"))
         hi = int(np.searchsorted(fix_t, t_us[j], side="right"))
         smoother.add_state(int(t_us[j]), rel_by_ij.get((j - 1, j)), imu, gnss_sorted[lo:hi])
-    return smoother.result()
+    if accepted is not None:
+        accepted.extend(smoother.gnss_accepted)
+    smoother.gnss_gate.log_summary()
+    return dataclasses.replace(smoother.result(), gnss_rejected=smoother.gnss_gate.n_rejected)

@@ -216,6 +216,8 @@ class SmootherResult:
         vel_w: (N, 3) velocity [m/s] in the world frame (NaN without IMU).
         bias: (N, 6) IMU bias ``[acc (3) m/s^2, gyro (3) rad/s]`` (NaN without IMU).
         cov_rot_trans: (N, 6, 6) marginal pose covariances ``[rot, trans]`` in each body frame.
+        gnss_rejected: GNSS fixes the innovation gate kept out of the graph
+            (:mod:`graphs.gnss_gate`).
     """
 
     t_us: np.ndarray
@@ -223,6 +225,7 @@ class SmootherResult:
     vel_w: np.ndarray
     bias: np.ndarray
     cov_rot_trans: np.ndarray
+    gnss_rejected: int = 0
 
     def __len__(self) -> int:
         return int(self.t_us.size)

@@ -272,6 +272,7 @@ class Estimator:
         self._camera_out = False
         self._imu_gap_out = False
         self._n_states = 0
+        self.gnss_rejected = 0  # fixes the smoother's innovation gate kept out (graphs/gnss_gate.py)
 
     def reset(self, T_w_b0: Optional[np.ndarray] = None) -> None:
         """Forget everything (buffers, graph, network state) and start again at ``T_w_b0``
@@ -655,16 +656,22 @@ class Estimator:
              fixes: list[GnssFix], pose: Optional[np.ndarray], cov: Optional[np.ndarray],
              used_radar: bool, used_camera: bool, used_imu: bool, net_s: float) -> PoseEstimate:
         t_start = time.perf_counter()
+        n_rejected = self._smoother.gnss_gate.n_rejected
         try:
             est = self._smoother.add_state(t_us, meas, samples, fixes)
         except ValueError as err:
             raise GraphError(f"Estimator: state at t={t_us} us: {err}") from err
+        rejected = self._smoother.gnss_gate.n_rejected - n_rejected
+        if rejected and not self.gnss_rejected:
+            log.warning("GNSS fix at t=%d us rejected by the innovation gate; later rejections are "
+                        "counted in Estimator.gnss_rejected", fixes[0].t_us)
+        self.gnss_rejected += rejected
         graph_s = time.perf_counter() - t_start
         if used_radar:
             self.timings["network_s"].append(net_s)
         self.timings["graph_s"].append(graph_s)
-        return self._record(est, pose, cov, used_radar, used_camera, used_imu, len(fixes), net_s,
-                            graph_s)
+        return self._record(est, pose, cov, used_radar, used_camera, used_imu, len(fixes) - rejected,
+                            net_s, graph_s)
 
     def _record(self, est: StateEstimate, pose, cov, used_radar: bool, used_camera: bool,
                 used_imu: bool, n_gnss: int, net_s: float, graph_s: float,

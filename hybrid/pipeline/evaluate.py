@@ -210,6 +210,8 @@ def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str =
         m = trajectory_metrics(gt, run.smoothed)
         m["nees"] = pose_nees(run.smoothed_result, gt_body)
         m.update(coverage(run.smoothed_result, gt_body))
+        if run.gnss_fixes:  # fixes the innovation gate kept out (graphs/gnss_gate.py)
+            m["gnss_fixes"], m["gnss_rejected"] = len(run.gnss_fixes), run.smoothed_result.gnss_rejected
         out[name] = m
     return out
 

@@ -144,6 +144,8 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
         m = trajectory_metrics(gt, run.smoothed)
         m["nees"] = pose_nees(run.smoothed_result, gt.T_world_sensor @ inverse(T_b_r))
         m["graph_ms_per_frame"] = 1e3 * run.graph_seconds / len(pred.frames)
+        if run.gnss_fixes:  # fixes the innovation gate kept out (graphs/gnss_gate.py)
+            m["gnss_fixes"], m["gnss_rejected"] = len(run.gnss_fixes), run.smoothed_result.gnss_rejected
         metrics[name] = m
 
     traj_dir, plot_dir = out_dir / "trajectories", out_dir / "plots"

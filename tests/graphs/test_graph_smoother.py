@@ -249,7 +249,8 @@ def test_learned_covariance_scale_and_floor():
 
 
 def test_gnss_beyond_max_offset_is_skipped_and_logged(caplog):
-    cfg = GraphConfig(gnss_max_offset_s=0.05, gnss_attach="nearest_state")
+    # gate off: the fix is 48 m from the state, which the innovation gate would reject first
+    cfg = GraphConfig(gnss_max_offset_s=0.05, gnss_attach="nearest_state", gnss_gate_chi2=0.0)
     sm = IncrementalSmoother(cfg, 0.0, InitialState.make(0, np.eye(4)), use_imu=False)
     far = GnssFix(125_000, np.array([50.0, 0.0, 0.0]), np.full(3, 0.1))  # 125 ms from both states
     with caplog.at_level("DEBUG", logger="graphs.smoother"):
