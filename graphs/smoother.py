@@ -142,15 +142,26 @@ def _add_first_state(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, in
 def _imu_for_interval(imu: Optional[ImuSamples], t0_us: int, t1_us: int, bias: gtsam.imuBias.ConstantBias,
                       params: gtsam.PreintegrationCombinedParams,
                       cfg: GraphConfig) -> Optional[gtsam.PreintegratedCombinedMeasurements]:
-    """Preintegrated IMU over [t0, t1], or None (logged) where the samples do not cover it."""
+    """Preintegrated IMU over [t0, t1], or None where the samples do not cover it (logged at
+    debug level; the callers count such intervals and warn once, :func:`_warn_imu_gaps`)."""
     if imu is None:
         return None
     try:
         return preintegrate(imu.slice_us(t0_us, t1_us), t0_us, t1_us, bias, params,
                             max_gap_us=int(cfg.imu_max_gap_s * US_PER_S))
     except ValueError as err:
-        logger.warning("no IMU factor for [%d, %d] us (%s): velocity/bias bridged", t0_us, t1_us, err)
+        logger.debug("no IMU factor for [%d, %d] us (%s): bridged", t0_us, t1_us, err)
         return None
+
+
+def _warn_imu_gaps(bridged: list[tuple[int, int]], n_intervals: int, cfg: GraphConfig) -> None:
+    """One warning for all the intervals without IMU data, with their count and extent."""
+    if not bridged:
+        return
+    runs = 1 + sum(1 for (_, b), (c, _) in zip(bridged, bridged[1:]) if c != b)
+    logger.warning("IMU: %d of %d state intervals (%d gap(s), first [%d, %d] us) have no IMU data "
+                   "(gaps > %.3f s): velocity and bias bridged by random walks", len(bridged),
+                   n_intervals, runs, bridged[0][0], bridged[0][1], cfg.imu_max_gap_s)
 
 
 class CorrelatedErrors:
@@ -299,11 +310,14 @@ def build_graph(t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement], 
     reaching: dict[int, tuple[int, RelativePoseMeasurement]] = {}
     for i, j, rel in skipping:
         reaching.setdefault(j, (i, rel))
+    bridged: list[tuple[int, int]] = []  # intervals without IMU data
     for j in range(1, t_us.size):
         i = j - 1
         dt_s = (t_us[j] - t_us[i]) / US_PER_S
         rel = rel_by_ij.get((i, j))
         pim = _imu_for_interval(imu, int(t_us[i]), int(t_us[j]), bias, params, cfg) if use_imu else None
+        if use_imu and pim is None:
+            bridged.append((int(t_us[i]), int(t_us[j])))
         if rel is None and pim is None and j not in reaching:
             raise ValueError(f"state {j} at t={int(t_us[j])} us has neither a relative pose nor IMU data")
         _add_interval(graph, values, i, j, int(t_us[j]), dt_s, rel, pim, cfg, use_imu, errors)
@@ -316,6 +330,7 @@ def build_graph(t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement], 
         pos_w.append(T_w[:3, 3])
         vel_guess.append(vel_w)
         composed[j] = rel is not None
+    _warn_imu_gaps(bridged, t_us.size - 1, cfg)
     if use_imu:
         # Velocity guesses: central differences of the composed positions where both
         # neighbours are composed (second order; LM converges in a few iterations from there).
@@ -502,6 +517,7 @@ class IncrementalSmoother:
         self._errors = CorrelatedErrors(cfg) if cfg.learned_error_correlation > 0 else None
         self.gnss_gate = GnssGate(cfg.gnss_gate_chi2, cfg.gnss_gate_max_consecutive)
         self.gnss_accepted: list[GnssFix] = []  # the fixes in the graph, in order
+        self.imu_bridged: list[tuple[int, int]] = []  # intervals without IMU data [us]
         graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
         _add_first_state(graph, values, init, cfg, self.use_imu)
         self._update(graph, values, 0)
@@ -595,6 +611,8 @@ class IncrementalSmoother:
         pim = _imu_for_interval(imu, t_i, t_us, bias_i, self._params, self.cfg) if self.use_imu else None
         if rel_pose is None and pim is None:
             raise ValueError(f"add_state: state at t={t_us} us has neither a relative pose nor IMU data")
+        if self.use_imu and pim is None:
+            self.imu_bridged.append((t_i, t_us))
         graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
         # Fixed lag: an error state older than the window is marginalised; start a new chain.
         max_link_s = self.cfg.fixed_lag_s - 1e-6 if self._lag else math.inf
@@ -668,7 +686,9 @@ def run_smoother(t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement],
         lo = int(np.searchsorted(fix_t, t_us[j - 1], side="left" if j == 1 else "right"))
         hi = int(np.searchsorted(fix_t, t_us[j], side="right"))
         smoother.add_state(int(t_us[j]), rel_by_ij.get((j - 1, j)), imu, gnss_sorted[lo:hi])
-    if accepted is not None:
+    if accepted is not None:  # the ISAM2 pass that starts a batch solve: the batch graph warns
         accepted.extend(smoother.gnss_accepted)
+    else:
+        _warn_imu_gaps(smoother.imu_bridged, t_us.size - 1, cfg)
     smoother.gnss_gate.log_summary()
     return dataclasses.replace(smoother.result(), gnss_rejected=smoother.gnss_gate.n_rejected)

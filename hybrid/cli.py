@@ -1,7 +1,8 @@
 """The ``hybrid`` command line: argparse only, one library call per subcommand.
 
-Project errors (:class:`hybrid.errors.HybridError`) become one line on stderr and exit code 2;
-anything else is a bug and keeps its traceback.
+Project errors (:class:`hybrid.errors.HybridError`) and file-system errors (``OSError``: a full
+disk, no permission) become one line on stderr and exit code 2; anything else is a bug and
+keeps its traceback. Argument values are checked by argparse types (exit 2, one line).
 """
 from __future__ import annotations
 
@@ -15,6 +16,64 @@ from hybrid import __version__
 from hybrid.errors import HybridError
 
 log = logging.getLogger("hybrid")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line usage errors (no usage dump), exit code 2 as usual."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {value}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    value = _non_negative_int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {value}")
+    return value
+
+
+def _strength(text: str) -> float:
+    from hybrid.constants import SIM_MAX_STRENGTH
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0.0 <= value <= SIM_MAX_STRENGTH:  # also rejects nan
+        raise argparse.ArgumentTypeError(f"expected a strength in [0, {SIM_MAX_STRENGTH:g}], got {text}")
+    return value
+
+
+def _device(text: str) -> str:
+    """A torch device this build can use: ``auto``, ``cpu``, ``cuda`` or ``cuda:N``."""
+    if text == "auto":
+        return text
+    import torch
+
+    try:
+        dev = torch.device(text)
+    except (RuntimeError, ValueError):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a device; expected auto, cpu, cuda or "
+                                         "cuda:N") from None
+    if dev.type not in ("cpu", "cuda"):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected auto, cpu, cuda or cuda:N")
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            why = "this torch build has no CUDA" if torch.version.cuda is None else "no GPU is visible"
+            raise argparse.ArgumentTypeError(f"{text!r}: {why}; use --device cpu")
+        if dev.index is not None and dev.index >= torch.cuda.device_count():
+            raise argparse.ArgumentTypeError(f"{text!r}: only {torch.cuda.device_count()} GPU(s) visible")
+    return text
 
 
 def _add_config_args(p: argparse.ArgumentParser) -> None:
@@ -80,7 +139,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_train(args: argparse.Namespace) -> int:
     from hybrid.train.trainer import train
 
-    train(_load_cfg(args), data_dir=args.data, out_dir=args.out, resume=args.resume)
+    train(_load_cfg(args), data_dir=args.data, out_dir=args.out, resume=args.resume,
+          overwrite=args.overwrite)
     return 0
 
 
@@ -127,7 +187,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 # --- parser ------------------------------------------------------------------------------------
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="hybrid",
         description="RaCI-Net + GTSAM radar/camera/IMU odometry for adverse weather "
                     "(Boreas layout).",
@@ -168,12 +228,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "boreas-demo:boreas-2021-08-05-13-34:500:1000) or procedural[:LENGTH_M]")
     p.add_argument("--weather", default="sunny",
                    help="sunny, overcast, cloudy, snow, rain, night, glare or fog")
-    p.add_argument("--strength", type=float, default=1.0,
+    p.add_argument("--strength", type=_strength, default=1.0,
                    help="weather strength, 0 (none) .. 1 (default) .. 2 (extreme)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (same seed -> same bytes)")
+    p.add_argument("--seed", type=_non_negative_int, default=0,
+                   help="random seed >= 0 (same seed -> same bytes)")
     p.add_argument("--recipe", type=Path, default=None,
                    help="dataset recipe YAML (configs/sim/NAME.yaml): train/val/test splits")
-    p.add_argument("--workers", type=int, default=2, help="parallel processes for --recipe")
+    p.add_argument("--workers", type=_positive_int, default=2, help="parallel processes for --recipe")
     p.add_argument("--preview", action="store_true",
                    help="also write preview.png: a contact sheet of radar and camera frames")
     p.add_argument("--fault", action="append", default=[], metavar="SPEC",
@@ -190,6 +251,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="dataset root with train/ and val/ folders of sequences")
     p.add_argument("--out", type=Path, required=True, help="run folder for checkpoints and logs")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    p.add_argument("--overwrite", action="store_true",
+                   help="start again in a run folder that holds an earlier run (its last.pt, "
+                        "best.pt and history.json are deleted); without it or --resume a "
+                        "non-empty OUT is refused")
     _add_config_args(p)
     p.set_defaults(func=cmd_train)
 
@@ -209,7 +274,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="batch Levenberg-Marquardt or incremental ISAM2 smoothing")
     p.add_argument("--gnss", action="store_true",
                    help="add GNSS factors (applanix/gnss.csv, or derived from ground truth)")
-    p.add_argument("--device", default=None, help="torch device (default: cuda if available)")
+    p.add_argument("--device", type=_device, default=None,
+                   help="torch device: auto, cpu, cuda or cuda:N (default: cuda if available)")
     p.add_argument("--json", action="store_true", help="print metrics.json instead of the table")
     _add_config_args(p)
     p.set_defaults(func=cmd_run_sequence)
@@ -238,6 +304,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(text: str) -> str:
+    """A message on one line (a wrapped library message keeps its parts, joined by ' | ')."""
+    return " | ".join(line.strip() for line in text.splitlines() if line.strip())
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -247,7 +318,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except HybridError as err:
-        print(f"hybrid {args.command}: error: {err}", file=sys.stderr)
+        print(f"hybrid {args.command}: error: {_one_line(str(err))}", file=sys.stderr)
+        return 2
+    except OSError as err:  # the file system's answer (full disk, permissions): not a bug
+        where = f": {err.filename}" if err.filename else ""
+        print(f"hybrid {args.command}: error: {err.strerror or err}{where}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"hybrid {args.command}: interrupted", file=sys.stderr)

@@ -43,3 +43,25 @@ KNOWN_WEATHER = {
 
 # Weathers the simulator and the evaluation know
 WEATHERS = ("sunny", "overcast", "cloudy", "snow", "rain", "night", "glare", "fog")
+
+# --- simulator limits checked at the command line ---
+SIM_MAX_STRENGTH = 2.0  # weather strength: 0 none .. 1 default .. 2 extreme
+SIM_MAX_PROCEDURAL_LENGTH_M = 100_000.0  # a procedural drive of 100 km is ~2.5 h of sensor data
+
+# --- physically plausible input ranges (readers and the streaming estimator reject the rest) ---
+# Stamps: microseconds, since the Unix epoch (Boreas) or since the start of a recording, so
+# from 0 up to 2100-01-01 in epoch time. A larger stamp is a unit mistake (ns read as us) or
+# garbage; past ~2**53 us it no longer survives a float64 round trip in the graph.
+MIN_STAMP_US = 0
+MAX_STAMP_US = 4_102_444_800_000_000  # 2100-01-01T00:00:00Z
+# IMU: a road vehicle's specific force stays within a few g (potholes ~5 g) and its rates within
+# a few rad/s; MEMS full scales are 16 g and 2000 deg/s (35 rad/s). Beyond these the value is a
+# unit mistake (deg/s for rad/s is within range only below 57 deg/s) or a corrupt row.
+MAX_IMU_ACC_MPS2 = 16.0 * GRAVITY_MPS2
+MAX_IMU_GYRO_RPS = 35.0
+# Positions (poses, GNSS): |ENU/UTM coordinate| within 1e7 m (UTM northings reach ~1e7 m).
+MAX_ABS_POSITION_M = 1.0e7
+# Velocities of ground truth: a car below 100 m/s (360 km/h).
+MAX_SPEED_MPS = 100.0
+# GNSS sigma: above 1 km a fix carries no position information.
+MAX_GNSS_SIGMA_M = 1000.0

@@ -39,3 +39,7 @@ class CheckpointError(HybridError):
 
 class SimulationError(HybridError):
     """The simulator was asked for something it cannot produce (bad trajectory spec, weather...)."""
+
+
+class OutputError(HybridError):
+    """An output folder is unusable (a file, not writable) or would mix two runs."""

@@ -59,7 +59,8 @@ from graphs.config import GraphConfig, SolverKind
 from graphs.smoother import IncrementalSmoother, InitialState
 from graphs.types import GnssFix, ImuSamples, RelativePoseMeasurement, StateEstimate
 from hybrid.bridge import adjoint, network_to_measurement, tangent_cov_to_network
-from hybrid.constants import GRAVITY_MPS2
+from hybrid.constants import (GRAVITY_MPS2, MAX_ABS_POSITION_M, MAX_GNSS_SIGMA_M, MAX_IMU_ACC_MPS2,
+                              MAX_IMU_GYRO_RPS, MAX_STAMP_US, MIN_STAMP_US)
 from hybrid.data.calib import Calibration
 from hybrid.data.camera import resize_camera
 from hybrid.data.config import DataConfig
@@ -177,10 +178,14 @@ def _stamp(sensor: str, t_us: Any) -> int:
     if isinstance(t_us, (bool, np.bool_)) or not isinstance(t_us, (int, np.integer)):
         raise DataError(f"{sensor}: expected an integer microsecond stamp t_us, got "
                         f"{t_us!r} ({type(t_us).__name__})")
+    if not MIN_STAMP_US <= int(t_us) <= MAX_STAMP_US:  # checked before any state changes
+        raise DataError(f"{sensor}: stamp t={int(t_us)} us outside {MIN_STAMP_US}..{MAX_STAMP_US} us "
+                        "(0 .. the year 2100 since the epoch): message rejected")
     return int(t_us)
 
 
-def _vector(sensor: str, t_us: int, name: str, value: Any, unit: str, n: int = 3) -> np.ndarray:
+def _vector(sensor: str, t_us: int, name: str, value: Any, unit: str, n: int = 3,
+            max_abs: float = np.inf) -> np.ndarray:
     try:
         a = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as err:
@@ -192,6 +197,9 @@ def _vector(sensor: str, t_us: int, name: str, value: Any, unit: str, n: int = 3
         raise DataError(f"{sensor} at t={t_us} us: {name} holds "
                         f"{int(np.size(a) - np.count_nonzero(np.isfinite(a)))} NaN/inf value(s) "
                         f"(expected finite [{unit}])")
+    if np.any(np.abs(a) > max_abs):
+        raise DataError(f"{sensor} at t={t_us} us: {name} = {a.tolist()} {unit} is outside the "
+                        f"plausible range +-{max_abs:.6g} {unit}: message rejected")
     return a
 
 
@@ -333,8 +341,8 @@ class Estimator:
             SyncError: stamp not after the previous IMU stamp. DataError: wrong shape, NaN/inf.
         """
         t = _stamp("IMU", t_us)
-        w = _vector("IMU", t, "omega_b", omega_b, "rad/s")
-        a = _vector("IMU", t, "acc_b", acc_b, "m/s^2")
+        w = _vector("IMU", t, "omega_b", omega_b, "rad/s", max_abs=MAX_IMU_GYRO_RPS)
+        a = _vector("IMU", t, "acc_b", acc_b, "m/s^2", max_abs=MAX_IMU_ACC_MPS2)
         self._check_order("IMU", t)
         self._last_t["IMU"] = t
         self._imu_t.append(t)
@@ -405,9 +413,9 @@ class Estimator:
             SyncError: stamp not after the previous fix's. DataError: wrong shape, NaN, sigma <= 0.
         """
         t = _stamp("GNSS", t_us)
-        pos = _vector("GNSS", t, "pos_enu", pos_enu, "m")
+        pos = _vector("GNSS", t, "pos_enu", pos_enu, "m", max_abs=MAX_ABS_POSITION_M)
         sig = np.broadcast_to(np.asarray(sigma_m, dtype=float), (3,)) if np.ndim(sigma_m) == 0 else sigma_m
-        sig = _vector("GNSS", t, "sigma_m", sig, "m")
+        sig = _vector("GNSS", t, "sigma_m", sig, "m", max_abs=MAX_GNSS_SIGMA_M)
         if np.any(sig <= 0):
             raise DataError(f"GNSS at t={t} us: sigma_m must be > 0 m, got {sig}")
         self._check_order("GNSS", t)

@@ -222,6 +222,15 @@ def _bad_messages(t_imu: int, t_radar: int, t_cam: int, px: int) -> list[tuple]:
         ("push_camera", (t_cam + 1, np.zeros((8, 8), np.uint8)), DataError, ["camera", "(8, 8)"]),
         ("push_gnss", (t_imu, np.zeros(3), 0.0), DataError, ["GNSS", "sigma_m", "> 0"]),
         ("push_gnss", (t_imu, np.zeros(2), 1.0), DataError, ["GNSS", "pos_enu", "(3,)"]),
+        # physically implausible values and stamps (hybrid/constants.py ranges)
+        ("push_imu", (2**70, np.zeros(3), np.zeros(3)), DataError, ["IMU", "stamp", "rejected"]),
+        ("push_imu", (t_imu + 1, np.zeros(3), np.array([0.0, 0.0, 1e300])), DataError,
+         ["IMU", "acc_b", "plausible range"]),
+        ("push_imu", (t_imu + 1, np.array([100.0, 0.0, 0.0]), np.zeros(3)), DataError,
+         ["IMU", "omega_b", "plausible range"]),
+        ("push_radar", (2**63, np.zeros((px, px), np.float32)), DataError, ["radar", "stamp", "rejected"]),
+        ("push_camera", (-1, np.zeros((8, 8, 3), np.uint8)), DataError, ["camera", "stamp"]),
+        ("push_gnss", (t_imu, np.full(3, 1e300), 1.0), DataError, ["GNSS", "pos_enu", "plausible"]),
     ]
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hybrid.constants import MAX_STAMP_US, MIN_STAMP_US
 from hybrid.errors import DataError, SyncError
 
 US_DIGITS = 16
@@ -231,3 +232,42 @@ def stamp_from_filename(path: Path) -> int:
         raise DataError(f"{path}: file name is not a 16-digit µs timestamp (e.g. "
                         f"1628184886551599.png)")
     return int(stem) // 1000 if len(stem) == NS_DIGITS else int(stem)
+
+
+def _where(path: Path, row: int) -> str:
+    """``path:line`` of data row ``row`` of a CSV (the readers skip the header and blank
+    lines); just ``path`` for a folder (stamps from file names)."""
+    if not path.is_file():
+        return str(path)
+    lines = [i for i, line in enumerate(path.read_text().splitlines()[1:], start=2) if line.strip()]
+    return f"{path}:{lines[row] if row < len(lines) else row + 2}"
+
+
+def check_stamp_range(path: str | Path, t_us: np.ndarray, sensor: str) -> None:
+    """Stamps within ``MIN_STAMP_US .. MAX_STAMP_US`` (0 .. 2100-01-01 in µs since the epoch).
+
+    Raises:
+        DataError: names the file, the line and the stamp.
+    """
+    t_us = np.asarray(t_us)
+    bad = (t_us < MIN_STAMP_US) | (t_us > MAX_STAMP_US)
+    if np.any(bad):
+        r = int(np.argmax(bad))
+        raise DataError(f"{_where(Path(path), r)}: {sensor} stamp {int(t_us[r])} µs is not "
+                        f"in {MIN_STAMP_US}..{MAX_STAMP_US} µs (0 .. the year 2100 since the epoch): "
+                        "a unit mistake or a corrupt row")
+
+
+def check_value_range(path: str | Path, values: np.ndarray, columns: dict[str, int],
+                      max_abs: float, unit: str, sensor: str) -> None:
+    """``|values[:, c]| <= max_abs`` for each named column ``{name: index}``.
+
+    Raises:
+        DataError: names the file, line, column and the physical limit.
+    """
+    for name, c in columns.items():
+        bad = ~(np.abs(values[:, c]) <= max_abs)
+        if np.any(bad):
+            r = int(np.argmax(bad))
+            raise DataError(f"{_where(Path(path), r)}: {sensor} {name} = {values[r, c]:.6g} {unit} "
+                            f"is outside the plausible range +-{max_abs:.6g} {unit}")

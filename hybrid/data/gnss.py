@@ -13,7 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hybrid.data.fileio import US_DIGITS, format_csv, read_numeric_csv, write_text_atomic
+from hybrid.constants import MAX_ABS_POSITION_M, MAX_GNSS_SIGMA_M
+from hybrid.data.fileio import (US_DIGITS, check_stamp_range, check_value_range, format_csv,
+                                read_numeric_csv, write_text_atomic)
 from hybrid.errors import DataError, SyncError
 
 GNSS_CSV_HEADER = ("GPSTime", "easting", "northing", "altitude", "std_east", "std_north", "std_up")
@@ -65,6 +67,11 @@ def read_gnss_csv(path: str | Path) -> GnssFixes:
     """
     path = Path(path)
     t_us, v = read_numeric_csv(path, GNSS_CSV_HEADER, "GNSS", allow_empty=True)
+    check_stamp_range(path, t_us, "GNSS")
+    check_value_range(path, v, {h: i for i, h in enumerate(GNSS_CSV_HEADER[1:4])}, MAX_ABS_POSITION_M,
+                      "m", "GNSS")
+    check_value_range(path, v, {h: i + 3 for i, h in enumerate(GNSS_CSV_HEADER[4:])}, MAX_GNSS_SIGMA_M,
+                      "m", "GNSS")
     bad = np.any(v[:, 3:] <= 0, axis=1)
     if np.any(bad):
         # Line of the first bad row: count the non-blank data lines (the reader skips blanks).

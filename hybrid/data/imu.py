@@ -29,9 +29,12 @@ from pathlib import Path
 
 import numpy as np
 
+from hybrid.constants import MAX_IMU_ACC_MPS2, MAX_IMU_GYRO_RPS
 from hybrid.data.calib import Calibration
 from hybrid.data.fileio import (
     US_DIGITS,
+    check_stamp_range,
+    check_value_range,
     format_csv,
     read_numeric_csv,
     write_text_atomic,
@@ -112,6 +115,11 @@ def read_imu_csv(path: str | Path, frame: ImuFrame | str = ImuFrame.IMU,
         SyncError: non-monotonic or duplicate stamps (file and line).
     """
     t_us, v = read_numeric_csv(path, IMU_CSV_HEADER, "IMU")
+    check_stamp_range(path, t_us, "IMU")
+    check_value_range(path, v, {h: i for i, h in enumerate(IMU_CSV_HEADER[1:4])}, MAX_IMU_GYRO_RPS,
+                      "rad/s", "IMU")
+    check_value_range(path, v, {h: i + 3 for i, h in enumerate(IMU_CSV_HEADER[4:])}, MAX_IMU_ACC_MPS2,
+                      "m/s^2", "IMU")
     # File order is z, y, x for both vectors; store [x, y, z].
     return ImuData(t_us, v[:, [2, 1, 0]], v[:, [5, 4, 3]], ImuFrame(frame), gravity_included)
 

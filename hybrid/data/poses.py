@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hybrid.constants import MAX_ABS_POSITION_M, MAX_IMU_GYRO_RPS, MAX_SPEED_MPS
+from hybrid.data.fileio import check_stamp_range, check_value_range
 from hybrid.data.fileio import write_text_atomic  # noqa: F401  (re-exported)
 from hybrid.errors import DataError, SyncError
 from hybrid.geometry import boreas_angles, boreas_rotation, interpolate_poses, make_pose
@@ -200,6 +202,13 @@ def read_pose_csv(path: str | Path) -> PoseTable:
         raise DataError(f"{path}: pose CSV has a header but no pose rows")
 
     v = np.asarray(values, dtype=np.float64)
+    check_stamp_range(path, stamps, "pose")
+    names = POSE_CSV_HEADER.split(",")[1:]
+    check_value_range(path, v, {n: i for i, n in enumerate(names[0:3])}, MAX_ABS_POSITION_M, "m", "pose")
+    check_value_range(path, v, {n: i + 3 for i, n in enumerate(names[3:6])}, MAX_SPEED_MPS, "m/s", "pose")
+    check_value_range(path, v, {n: i + 6 for i, n in enumerate(names[6:9])}, 4 * math.pi, "rad", "pose")
+    check_value_range(path, v, {n: i + 9 for i, n in enumerate(names[9:12])}, MAX_IMU_GYRO_RPS, "rad/s",
+                      "pose")
     R_enu_sensor = boreas_rotation(v[:, 6], v[:, 7], v[:, 8])
     T_enu_sensor = make_pose(R_enu_sensor, v[:, 0:3])
     # File order is angvel_z, angvel_y, angvel_x; the table stores [x, y, z].

@@ -27,7 +27,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from hybrid.constants import (
     KNOWN_WEATHER,
@@ -35,15 +34,16 @@ from hybrid.constants import (
     RADAR_RANGE_RES_NEW_M,
     RADAR_RES_CHANGE_DATE,
 )
+from hybrid.configio import load_yaml_text
 from hybrid.data.calib import Calibration, read_calibration
 from hybrid.data.camera import read_camera_png
 from hybrid.data.config import DataConfig, ImuFile, ImuGravity
-from hybrid.data.fileio import stamp_from_filename
+from hybrid.data.fileio import check_stamp_range, stamp_from_filename
 from hybrid.data.gnss import GnssFixes, read_gnss_csv
 from hybrid.data.imu import ImuData, ImuFrame, from_body, read_imu_csv, to_body
 from hybrid.data.poses import PoseTable, read_pose_csv
 from hybrid.data.radar import RadarScan, decode_radar_png
-from hybrid.errors import DataError, SyncError
+from hybrid.errors import ConfigError, DataError, SyncError
 
 REQUIRED_DIRS = ("applanix", "calib", "radar")
 POSE_FILES = {
@@ -148,9 +148,11 @@ class BoreasSequence:
         if not path.is_file():
             return {}
         try:
-            data = yaml.safe_load(path.read_text())
-        except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
-            raise DataError(f"{path}: not readable YAML: {err}") from err
+            data = load_yaml_text(path.read_text(), str(path))
+        except ConfigError as err:
+            raise DataError(str(err)) from err
+        except (OSError, UnicodeDecodeError) as err:
+            raise DataError(f"{path}: not readable: {err}") from err
         if data is None:
             return {}
         if not isinstance(data, dict):
@@ -257,6 +259,26 @@ class BoreasSequence:
         if not hasattr(self, "_gnss"):
             self._gnss = read_gnss_csv(self.gnss_path)
         return self._gnss
+
+    def validate(self) -> None:
+        """Read and check everything but the images now, and decode the first radar scan and
+        camera image: a bad table, calibration or ``metadata.yaml`` fails here, before any
+        network runs (the tables are cached, so this costs one read).
+
+        Raises:
+            DataError, SyncError, CalibrationError: the first problem found (names the file).
+        """
+        _ = self.metadata, self.range_res_m, self.calib
+        self.imu_body()
+        check_stamp_range(self.root / "radar", self.radar_stamps_us, "radar file-name")
+        check_stamp_range(self.root / "camera", self.camera_stamps_us, "camera file-name")
+        for sensor in POSE_FILES:
+            if self.has_poses(sensor):
+                self.poses(sensor)
+        self.gnss()
+        self.load_radar(0)
+        if self._camera_paths:
+            self.load_camera(0)
 
     # --- images (never cached) ----------------------------------------------------------------
 

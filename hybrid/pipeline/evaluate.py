@@ -29,6 +29,7 @@ import numpy as np
 from hybrid.config import Config, config_to_dict, load_config
 from hybrid.data.sequence import BoreasSequence, find_sequences
 from hybrid.errors import DataError
+from hybrid.outdir import check_output_dir, clear_outputs
 from hybrid.geometry import inverse
 from hybrid.pipeline.inference import (ground_truth_trajectory, load_model, predict_sequence,
                                        resolve_device)
@@ -172,6 +173,7 @@ def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str =
     ``cache_dir``, the relative poses are cached there (see :meth:`_Model.cached_relative_poses`);
     with ``open_loop_only``, no smoothing (the open-loop row only)."""
     seq = BoreasSequence(seq_path, model.cfg.data)
+    seq.validate()  # every table, the calibration and metadata, before the network runs
     if model.name == "imu":
         return _evaluate_imu_only(seq, model.cfg)
     rel = model.cached_relative_poses(seq, cache_dir)
@@ -364,6 +366,13 @@ def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str |
     dev = resolve_device(device)
     results: dict[str, dict[str, Any]] = {}
     from tqdm import tqdm
+
+    # An earlier evaluation's tables and plots must not stand beside this one's.
+    out_root = check_output_dir(out_dir)
+    clear_outputs(out_root, ["results.json", "results.md", "per_sequence.csv", "per_length.csv",
+                             "per_weather.csv", "summary.csv"]
+                  + [str(p.relative_to(out_root)) for pat in ("plots/*/*_trajectories.png", "plots/*/*_masks.png")
+                     for p in out_root.glob(pat)])
 
     for spec in checkpoints:
         model = _Model(str(spec), overrides, config_path, dev, train_dir=data_dir / "train")

@@ -25,6 +25,7 @@ from hybrid.data.fileio import write_text_atomic
 from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import CheckpointError, DataError
 from hybrid.geometry import inverse
+from hybrid.outdir import check_output_dir, clear_outputs
 from hybrid.pipeline import plots
 from hybrid.pipeline.inference import load_model, predict_sequence, resolve_device
 from hybrid.pipeline.smoothing import (GnssOptions, pose_nees, relative_pose_consistency, smooth,
@@ -44,6 +45,13 @@ DEFAULT_TRAJECTORY = "procedural:500"
 DEFAULT_WEATHER = "snow"
 DEFAULT_SEED = 11
 DEFAULT_SEQUENCE_DIR = "default-sequence"
+# Every file a run may write (relative to OUT); cleared before a run writes its own.
+RUN_OUTPUTS = ("metrics.json",
+               *(f"trajectories/{n}{e}" for n in ("open_loop", "smoothed", "smoothed_gnss")
+                 for e in (".txt", ".tum")),
+               "trajectories/smoothed_cov.csv", "trajectories/smoothed_gnss_cov.csv",
+               *(f"plots/{p}.png" for p in ("trajectories", "segment_errors", "attention_masks",
+                                            "covariance_ellipses")))
 
 
 @dataclass
@@ -103,8 +111,7 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
                  config_path: str | Path | None = None, device: str | None = None,
                  progress: bool = True) -> RunSummary:
     """Run the network and the smoother on one sequence; evaluate, write, plot."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = check_output_dir(out_dir)  # nothing is created until there is something to write
     if checkpoint is None:
         checkpoint = DEFAULT_CHECKPOINT
         if not checkpoint.is_file():
@@ -114,6 +121,7 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     model, cfg, _ = load_model(checkpoint, dev, overrides, config_path)
     seq_path = Path(sequence) if sequence is not None else default_sequence(out_dir)
     seq = BoreasSequence(seq_path, cfg.data)
+    seq.validate()  # every table, the calibration and metadata, before the network runs
 
     t0 = time.perf_counter()
     pred = predict_sequence(model, seq, cfg.data, dev, chunk=cfg.train.val_chunk,
@@ -149,6 +157,7 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
         metrics[name] = m
 
     traj_dir, plot_dir = out_dir / "trajectories", out_dir / "plots"
+    clear_outputs(out_dir, RUN_OUTPUTS)  # an earlier run's files must not stand beside these
     files = _write_traj(traj_dir, "open_loop", base.open_loop)
     for name, run in runs.items():
         files += _write_traj(traj_dir, name, run.smoothed)

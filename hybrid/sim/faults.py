@@ -128,3 +128,17 @@ def truncate_file(path: str | Path) -> None:
     tmp = path.with_name(f".{path.name}.trunc.tmp")
     tmp.write_bytes(data[: len(data) // 2])
     os.replace(tmp, path)
+
+
+def check_fault_times(cfg: FaultConfig, duration_s: float) -> None:
+    """Every timed fault (camera blackout, IMU gap) must start inside the drive.
+
+    Raises:
+        SimulationError: a fault interval starts at or after ``duration_s`` (it would silently do
+            nothing: the sequence would come out clean).
+    """
+    for kind, intervals in (("camera_blackout", cfg.camera_blackouts), ("imu_gap", cfg.imu_gaps)):
+        for lo, hi in intervals:
+            if lo >= duration_s:
+                raise SimulationError(f"fault {kind}:{lo:g}:{hi:g}: starts after the end of the drive "
+                                      f"({duration_s:.1f} s); give times in seconds from its start")

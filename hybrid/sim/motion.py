@@ -24,7 +24,7 @@ import numpy as np
 from scipy.interpolate import BSpline, make_interp_spline, make_smoothing_spline
 from scipy.ndimage import gaussian_filter1d
 
-from hybrid.constants import GRAVITY_MPS2
+from hybrid.constants import GRAVITY_MPS2, SIM_MAX_PROCEDURAL_LENGTH_M
 from hybrid.errors import SimulationError
 from hybrid.geometry import euler_to_rot, make_pose, rot_to_euler
 
@@ -232,8 +232,9 @@ class Motion:
         lateral acceleration ``v <= sqrt(a_lat / |kappa|)`` and comes to rest at stops, then the
         sampled poses are interpolated by C2 splines.
         """
-        if length_m < 10.0:
-            raise SimulationError(f"procedural: length_m must be >= 10 m, got {length_m}")
+        if not 10.0 <= length_m <= SIM_MAX_PROCEDURAL_LENGTH_M:  # also rejects nan
+            raise SimulationError(f"procedural: length_m must be in [10, {SIM_MAX_PROCEDURAL_LENGTH_M:g}] m, "
+                                  f"got {length_m}")
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), zlib.crc32(b"motion")]))
         ds = 0.5  # planning resolution along the path [m]
         total = length_m + 60.0  # plan past the end so the piece is never cut short

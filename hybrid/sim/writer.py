@@ -51,8 +51,8 @@ from hybrid.data.radar import RadarScan, encode_radar_png
 from hybrid.errors import SimulationError
 from hybrid.sim.calibration import sim_calibration
 from hybrid.sim.config import BlackoutMode, FaultConfig, SimConfig, sensor_rng
-from hybrid.sim.faults import (camera_blackout, corrupt_index, dropped_radar_scans, imu_keep,
-                               jitter_stamps, truncate_file)
+from hybrid.sim.faults import (camera_blackout, check_fault_times, corrupt_index, dropped_radar_scans,
+                               imu_keep, jitter_stamps, truncate_file)
 from hybrid.sim.gnss import simulate_gnss
 from hybrid.sim.imu import simulate_imu
 from hybrid.sim.motion import Motion
@@ -324,6 +324,7 @@ def simulate_sequence(out_dir: str | Path, trajectory_spec: str, weather: str, s
     if n_radar < 6:
         raise SimulationError(f"trajectory {spec}: only {n_radar} radar revolutions fit in "
                               f"{(t1 - t0) * 1e-6:.2f} s; need >= 6 (use a longer piece)")
+    check_fault_times(faults, (t1 - t0) * 1e-6)
     world = World.generate(motion.pose(motion.stamps(ROUTE_HZ)), seed, cfg.world)
 
     tmp = Path(tempfile.mkdtemp(prefix=f".{name}.", suffix=".tmp", dir=out_dir))

@@ -77,23 +77,32 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     try:
         payload = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as err:  # torch raises many types for corrupt or foreign files
-        raise CheckpointError(f"{path}: not a readable raci-hybrid checkpoint ({err})") from err
+        first = (str(err).strip().splitlines() or [type(err).__name__])[0]  # unpickler: many lines
+        raise CheckpointError(f"{path}: not a readable raci-hybrid checkpoint "
+                              f"({type(err).__name__}: {first[:200]})") from err
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
-        raise CheckpointError(f"{path}: expected format {FORMAT!r}, found {found!r}")
+        raise CheckpointError(f"{path}: expected format {FORMAT!r}, found {found!r:.80}")
+    kinds = {"config": dict, "model": dict, "epoch": int, "loss_weights": torch.Tensor, "code_version": str}
+    for key, kind in kinds.items():
+        if not isinstance(payload.get(key), kind) or isinstance(payload.get(key), bool):
+            raise CheckpointError(f"{path}: checkpoint entry {key!r} must be a {kind.__name__}, found "
+                                  f"{type(payload.get(key)).__name__ if key in payload else 'nothing'}")
+    if not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in payload["model"].items()):
+        raise CheckpointError(f"{path}: checkpoint entry 'model' must map names to tensors")
     try:
         config = config_from_dict(payload["config"])
-    except ConfigError as err:
+    except (ConfigError, TypeError, ValueError, AttributeError) as err:
         raise CheckpointError(f"{path}: stored config does not load with this code: {err}") from err
     return Checkpoint(
         config=config,
         model_state=payload["model"],
-        epoch=int(payload["epoch"]),
+        epoch=payload["epoch"],
         loss_weights=payload["loss_weights"],
-        code_version=str(payload["code_version"]),
+        code_version=payload["code_version"],
         optimizer_state=payload.get("optimizer"),
         rng_state=payload.get("rng"),
-        metrics=payload.get("metrics") or {},
+        metrics=payload.get("metrics") if isinstance(payload.get("metrics"), dict) else {},
     )
 
 

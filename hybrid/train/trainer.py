@@ -29,8 +29,9 @@ from hybrid.config import Config, config_to_dict
 from hybrid.data.dataset import FrameWindowDataset, collate
 from hybrid.data.fileio import write_text_atomic
 from hybrid.data.sequence import BoreasSequence, find_sequences
-from hybrid.errors import CheckpointError, DataError
+from hybrid.errors import CheckpointError, ConfigError, DataError, OutputError
 from hybrid.metrics import kitti_metrics
+from hybrid.outdir import check_output_dir, clear_outputs, remove_stale_temps
 from hybrid.pipeline.inference import compose_open_loop, ground_truth_trajectory, predict_sequence
 from hybrid.train.checkpoint import load_checkpoint, load_model_state, save_checkpoint
 from hybrid.train.config import split_init_entry
@@ -168,10 +169,44 @@ def _score(val: dict[str, Any], train_loss: float) -> float:
     return train_loss
 
 
-def train(cfg: Config, data_dir: str | Path, out_dir: str | Path, resume: bool = False
-          ) -> TrainResult:
-    """Train RaCI-Net; writes ``OUT/last.pt``, ``OUT/best.pt``, ``OUT/history.json``."""
+def prepare_run_folder(out_dir: Path, resume: bool, overwrite: bool, is_main: bool = True) -> None:
+    """Check the run folder before any data is read.
+
+    A non-empty folder is an earlier run: continued with ``resume``, restarted with
+    ``overwrite`` (its ``last.pt``, ``best.pt`` and ``history.json`` deleted), else refused, so
+    a typo in ``--out`` cannot overwrite a week of training. Stale temp files of a killed
+    checkpoint write (``.last.pt.*.tmp``) are removed (main process only).
+
+    Raises:
+        ConfigError: ``resume`` and ``overwrite`` together.
+        OutputError: the folder is a file or not writable, or holds files and neither flag is set.
+    """
+    if resume and overwrite:
+        raise ConfigError("train: --resume continues a run and --overwrite restarts it; give one")
+    check_output_dir(out_dir)
+    if is_main:
+        remove_stale_temps(out_dir, ".*.tmp")
+    if resume or not out_dir.is_dir():
+        return
+    found = sorted(p.name for p in out_dir.iterdir())
+    if found and not overwrite:
+        shown = ", ".join(found[:4]) + (", ..." if len(found) > 4 else "")
+        raise OutputError(f"train: run folder {out_dir} is not empty ({shown}); pass --resume to "
+                          "continue that run or --overwrite to start it again")
+    if found and is_main:
+        clear_outputs(out_dir, (LAST, BEST, HISTORY))
+
+
+def train(cfg: Config, data_dir: str | Path, out_dir: str | Path, resume: bool = False,
+          overwrite: bool = False) -> TrainResult:
+    """Train RaCI-Net; writes ``OUT/last.pt``, ``OUT/best.pt``, ``OUT/history.json``.
+
+    ``OUT`` must be empty or new unless ``resume`` (continue from ``OUT/last.pt``) or
+    ``overwrite`` (start again there); see :func:`prepare_run_folder`.
+    """
     tc = cfg.train
+    out_dir = Path(out_dir)
+    prepare_run_folder(out_dir, resume, overwrite, DistContext.from_env().is_main)
     ctx = DistContext.from_env()
     device = pick_device(tc.device, ctx)
     ctx.init(device)

@@ -167,7 +167,7 @@ def test_duplicate_stamp_names_raise(fresh: Path) -> None:
 
 def test_malformed_metadata_raises(fresh: Path) -> None:
     (fresh / "metadata.yaml").write_text("weather: [unclosed\n")
-    with pytest.raises(DataError, match=r"metadata\.yaml: not readable YAML"):
+    with pytest.raises(DataError, match=r"metadata\.yaml: not valid YAML: line 2"):
         BoreasSequence(fresh).weather
     (fresh / "metadata.yaml").write_text("- a list\n")
     with pytest.raises(DataError, match=r"metadata\.yaml: expected a mapping"):

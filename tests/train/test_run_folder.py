@@ -1,0 +1,58 @@
+"""No lost work: train's run-folder guard, stale temp files, run-sequence never mixes two runs."""
+from __future__ import annotations
+
+import pytest
+
+from hybrid.cli import main
+from hybrid.errors import ConfigError, OutputError
+from hybrid.train.trainer import prepare_run_folder, train
+from tiny import tiny_config
+
+
+def _earlier_run(folder):
+    folder.mkdir()
+    for name in ("last.pt", "best.pt", "history.json", "notes.txt"):
+        (folder / name).write_text(name)
+    (folder / ".last.pt.abc123.tmp").write_bytes(b"half a checkpoint (killed mid-write)")
+    return folder
+
+
+def test_non_empty_run_folder_is_refused_before_any_data_is_read(tmp_path):
+    run = _earlier_run(tmp_path / "run")
+    with pytest.raises(OutputError, match="not empty.*--resume.*--overwrite"):
+        train(tiny_config(), tmp_path / "no-such-data", run)  # data would fail later
+    assert sorted(p.name for p in run.iterdir()) == ["best.pt", "history.json", "last.pt", "notes.txt"]
+
+
+def test_overwrite_deletes_only_the_runs_own_outputs(tmp_path):
+    run = _earlier_run(tmp_path / "run")
+    prepare_run_folder(run, resume=False, overwrite=True)
+    assert sorted(p.name for p in run.iterdir()) == ["notes.txt"]
+
+
+def test_resume_keeps_the_run_and_removes_stale_temps(tmp_path):
+    run = _earlier_run(tmp_path / "run")
+    prepare_run_folder(run, resume=True, overwrite=False)
+    assert sorted(p.name for p in run.iterdir()) == ["best.pt", "history.json", "last.pt", "notes.txt"]
+    with pytest.raises(ConfigError):
+        prepare_run_folder(run, resume=True, overwrite=True)
+
+
+def test_new_or_empty_folder_is_fine(tmp_path):
+    prepare_run_folder(tmp_path / "new", resume=False, overwrite=False)
+    assert not (tmp_path / "new").exists()  # nothing created by the check
+    (tmp_path / "empty").mkdir()
+    prepare_run_folder(tmp_path / "empty", resume=False, overwrite=False)
+
+
+def test_run_sequence_never_leaves_a_folder_mixing_two_runs(tiny_dataset, tiny_checkpoint, tmp_path):
+    seq = next((tiny_dataset / "val").iterdir())
+    out = tmp_path / "run"
+    base = ["run-sequence", str(seq), "--checkpoint", str(tiny_checkpoint), "--out", str(out)]
+    assert main(base + ["--gnss"]) == 0
+    assert (out / "trajectories" / "smoothed_gnss.txt").is_file()
+    (out / "mine.txt").write_text("a user's file is not ours to delete")
+    assert main(base) == 0
+    assert not (out / "trajectories" / "smoothed_gnss.txt").exists()
+    assert not (out / "trajectories" / "smoothed_gnss_cov.csv").exists()
+    assert (out / "trajectories" / "smoothed.txt").is_file() and (out / "mine.txt").is_file()
