@@ -84,7 +84,7 @@ class GraphConfig:
     # 1 deg/frame yaw bias the covariance does not know gave one good fix at d2 = 19.6), yet a
     # 50 m outlier of a 1.5 m receiver is at d2 ~ 1000 and a 10 m one at ~ 40.
     gnss_gate_chi2: float = 21.1
-    gnss_gate_max_consecutive: int = 10  # after this many rejections in a row, accept the next
+    gnss_gate_max_consecutive: int = 5  # after this many rejections in a row, accept the next
 
     # --- learned (relative-pose) factors ---
     robust_kernel: RobustKernel = RobustKernel.NONE

@@ -9,10 +9,12 @@ Mahalanobis distance ``d2 = r^T S^-1 r`` is chi-square with 3 degrees of freedom
 Fixes with ``d2 > graph.gnss_gate_chi2`` are rejected.
 
 A gate trusts the predicted covariance. If the odometry drifts further than its covariance says
-(a long outage), every fix would be rejected from then on; so after
+(an over-confident network, a long outage), every fix would be rejected from then on. Two rules
+re-acquire the state: a rejected fix whose innovation agrees with that of the rejected fix just
+before it (``(r - r_prev)^T (R + R_prev)^-1 (r - r_prev) <= threshold``: the same offset twice is
+the estimate's drift, while outliers scatter) is accepted, and after
 ``graph.gnss_gate_max_consecutive`` rejections in a row the next fix is accepted whatever its
-distance (the state is re-acquired), on the view that a run of that many fixes disagreeing with
-the estimate is the estimate's fault, not the receiver's.
+distance.
 
 Used by :class:`graphs.smoother.IncrementalSmoother` (the streaming estimator and the ISAM2
 pass that starts a batch solve) and by the batch smoother's posterior gate.
@@ -79,6 +81,7 @@ class GnssGate:
     rejected: list[tuple[int, float]] = field(default_factory=list)
     reacquired: int = 0
     _run: int = 0
+    _last_rejected: Optional[tuple[np.ndarray, np.ndarray]] = None  # (innovation, fix sigma)
 
     @property
     def enabled(self) -> bool:
@@ -94,18 +97,26 @@ class GnssGate:
         if not self.enabled:
             return True
         self.checked += 1
-        sigma = fix.sigma_m if sigma_fix_m is None else sigma_fix_m
+        sigma = np.asarray(fix.sigma_m if sigma_fix_m is None else sigma_fix_m, dtype=float)
         d2 = innovation_d2(pos_pred, cov_pred, fix.pos_enu, sigma)
         if d2 <= self.threshold:
-            self._run = 0
+            self._run, self._last_rejected = 0, None
             return True
-        if self._run >= self.max_consecutive:
-            self._run = 0
+        innovation = np.asarray(fix.pos_enu, dtype=float) - np.asarray(pos_pred, dtype=float)
+        agrees = False
+        if self._last_rejected is not None:  # the same offset as the previous rejected fix?
+            r_prev, sigma_prev = self._last_rejected
+            agrees = innovation_d2(r_prev, np.zeros((3, 3)), innovation,
+                                   np.sqrt(sigma**2 + sigma_prev**2)) <= self.threshold
+        if agrees or self._run >= self.max_consecutive:
+            logger.debug("GNSS fix at t=%d us (d2 %.3g) accepted: %s", fix.t_us, d2,
+                         "its offset repeats the previous rejected fix's" if agrees
+                         else f"{self.max_consecutive} rejections in a row")
+            self._run, self._last_rejected = 0, None
             self.reacquired += 1
-            logger.debug("GNSS fix at t=%d us (d2 %.3g) accepted after %d rejections in a row",
-                         fix.t_us, d2, self.max_consecutive)
             return True
         self._run += 1
+        self._last_rejected = (innovation, sigma)
         self.rejected.append((int(fix.t_us), d2))
         logger.debug("GNSS fix at t=%d us rejected: innovation d2 %.3g > %.3g", fix.t_us, d2,
                      self.threshold)
@@ -116,7 +127,7 @@ class GnssGate:
         worst = max((d for _, d in self.rejected), default=float("nan"))
         return (f"GNSS innovation gate: {self.n_rejected} of {self.checked} fixes rejected "
                 f"(chi-square d2 > {self.threshold:.3g}, largest {worst:.3g}); "
-                f"{self.reacquired} accepted after {self.max_consecutive} rejections in a row")
+                f"{self.reacquired} accepted beyond the gate to re-acquire a drifted estimate")
 
     def log_summary(self) -> None:
         """Log :meth:`summary` once: a warning when fixes were rejected, else at debug level."""

@@ -173,7 +173,6 @@ def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str =
     ``cache_dir``, the relative poses are cached there (see :meth:`_Model.cached_relative_poses`);
     with ``open_loop_only``, no smoothing (the open-loop row only)."""
     seq = BoreasSequence(seq_path, model.cfg.data)
-    seq.validate()  # every table, the calibration and metadata, before the network runs
     if model.name == "imu":
         return _evaluate_imu_only(seq, model.cfg)
     rel = model.cached_relative_poses(seq, cache_dir)
@@ -374,8 +373,13 @@ def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str |
                   + [str(p.relative_to(out_root)) for pat in ("plots/*/*_trajectories.png", "plots/*/*_masks.png")
                      for p in out_root.glob(pat)])
 
-    for spec in checkpoints:
-        model = _Model(str(spec), overrides, config_path, dev, train_dir=data_dir / "train")
+    # Every checkpoint loads and every sequence's tables are checked before any network runs.
+    models = [_Model(str(spec), overrides, config_path, dev, train_dir=data_dir / "train")
+              for spec in checkpoints]
+    for model in models:
+        for p in seqs:
+            BoreasSequence(p, model.cfg.data).validate()
+    for spec, model in zip(checkpoints, models):
         plot_dir = Path(out_dir) / "plots" / model.name if plots else None
         per_seq = [evaluate_sequence(model, p, use_gnss, mode, plot_dir, cache_dir, open_loop_only)
                    for p in tqdm(seqs, desc=f"evaluate {model.name}", unit="seq", disable=None)]

@@ -35,13 +35,28 @@ def test_antenna_prediction_rotates_the_lever_arm_and_its_covariance():
 
 
 def test_gate_counts_and_reacquires_after_a_run_of_rejections():
+    """Outliers in scattered directions are rejected until max_consecutive is reached."""
     gate = GnssGate(threshold=21.1, max_consecutive=2)
-    far = [GnssFix(t, np.array([100.0, 0.0, 0.0]), np.ones(3)) for t in range(4)]
+    dirs = [np.array([100.0, 0.0, 0.0]), np.array([0.0, 100.0, 0.0]), np.array([-100.0, 0.0, 0.0]),
+            np.array([0.0, -100.0, 0.0])]
+    far = [GnssFix(t, d, np.ones(3)) for t, d in enumerate(dirs)]
     verdicts = [gate.test(f, np.zeros(3), np.zeros((3, 3))) for f in far]
     assert verdicts == [False, False, True, False]
     assert gate.n_rejected == 3 and gate.reacquired == 1 and gate.checked == 4
     assert "3 of 4 fixes rejected" in gate.summary()
     assert GnssGate(0.0, 2).test(far[0], np.zeros(3), np.zeros((3, 3)))  # disabled
+
+
+def test_the_same_offset_twice_is_drift_and_is_accepted():
+    """Two rejected fixes in a row with the same innovation (within their noise): the estimate
+    has drifted, so the second re-acquires it; a good fix in between resets the rule."""
+    gate = GnssGate(threshold=21.1, max_consecutive=10)
+    off = np.array([30.0, -20.0, 0.0])
+    fixes = [GnssFix(0, off, np.ones(3)), GnssFix(1, off + 1.0, np.ones(3)),
+             GnssFix(2, off, np.ones(3)), GnssFix(3, np.zeros(3), np.ones(3)), GnssFix(4, off, np.ones(3))]
+    verdicts = [gate.test(f, np.zeros(3), np.zeros((3, 3))) for f in fixes]
+    assert verdicts == [False, True, False, True, False]
+    assert gate.reacquired == 1 and gate.n_rejected == 3
 
 
 def _outlier_case(seed: int = 3):

@@ -59,7 +59,7 @@ def test_run_sequence_counts_the_rejected_fixes(tiny_dataset, tiny_checkpoint, t
     n_fixes = len(read_gnss_csv(seq / "applanix" / "gnss.csv"))
     # the one-epoch tiny network claims metres of uncertainty per frame: its outliers must be
     # farther off than a trained one's to be told apart from drift
-    move_fixes(seq, [2, 3, 5, 6], offset_m=300.0)
+    move_fixes(seq, [1, 3, 5, 7], offset_m=300.0)  # not in a row: a repeated offset is drift
     rc = main(["run-sequence", str(seq), "--checkpoint", str(tiny_checkpoint), "--out",
                str(tmp_path / "run"), "--gnss"])
     assert rc == 0

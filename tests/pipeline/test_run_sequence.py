@@ -236,7 +236,10 @@ def test_batch_started_from_incremental_pass_escapes_the_open_loop_minimum(long_
         rel = perturbed_ground_truth(frames, np.array([0.2, 0.2, 0.2, 0.01, 0.01, 0.01]), seed=1)
         rel.pose[:, 5] += np.radians(yaw_bias_deg)
         for init, lag_s in (("composed", 0.0), ("incremental", 0.0), ("incremental", 5.0)):
-            out = smooth(seq, rel, cfg.data, GraphConfig(batch_init=init, batch_init_lag_s=lag_s),
+            # GNSS gate off: it trusts the predicted covariance, and this source claims 0.6 deg
+            # for 5 deg errors, so the gate would reject good fixes (what this test is not about)
+            graph = GraphConfig(batch_init=init, batch_init_lag_s=lag_s, gnss_gate_chi2=0.0)
+            out = smooth(seq, rel, cfg.data, graph,
                          "batch", gnss=GnssOptions(derive=True, rate_hz=1.0, sigma_m=1.5, seed=2))
             err = np.linalg.norm(out.smoothed.positions - out.ground_truth.positions, axis=1)
             rmse[yaw_bias_deg, init, lag_s] = float(np.sqrt(np.mean(err**2)))
