@@ -87,7 +87,12 @@ def _metadata(seq: Path) -> None:
     (seq / "metadata.yaml").write_text("radar: {range_res_m: -1.0}\n")
 
 
-_SEQ_EDITS = {"imu": _imu_1e300, "gnss": _gnss_text, "metadata": _metadata}
+def _metadata_bins(seq: Path) -> None:
+    path = seq / "metadata.yaml"
+    path.write_text(path.read_text().replace("range_bins: 128", "range_bins: 100"))
+
+
+_SEQ_EDITS = {"imu": _imu_1e300, "gnss": _gnss_text, "metadata": _metadata, "bins": _metadata_bins}
 
 CASES = [
     # (id, argv, words the one line must contain)
@@ -135,6 +140,8 @@ CASES = [
      ["gnss.csv:4"]),
     ("metadata-bad", ["run-sequence", "{seq_metadata}", "--checkpoint", "{ckpt}", "--out", "{tmp}/r"],
      ["metadata.yaml", "range_res_m"]),
+    ("metadata-wrong-range-bins", ["run-sequence", "{seq_bins}", "--checkpoint", "{ckpt}", "--out", "{tmp}/r"],
+     ["100"]),
     ("metrics-missing-prediction", ["metrics", "{tmp}/pred.txt", "{seq}"], ["pred.txt"]),
 ]
 

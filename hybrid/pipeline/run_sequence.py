@@ -25,7 +25,7 @@ from hybrid.data.fileio import write_text_atomic
 from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import CheckpointError, DataError
 from hybrid.geometry import inverse
-from hybrid.outdir import check_output_dir, clear_outputs
+from hybrid.outdir import check_output_dir, clear_outputs, remove_stale_temps
 from hybrid.pipeline import plots
 from hybrid.pipeline.inference import load_model, predict_sequence, resolve_device
 from hybrid.pipeline.smoothing import (GnssOptions, pose_nees, relative_pose_consistency, smooth,
@@ -158,6 +158,8 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
 
     traj_dir, plot_dir = out_dir / "trajectories", out_dir / "plots"
     clear_outputs(out_dir, RUN_OUTPUTS)  # an earlier run's files must not stand beside these
+    for folder in (out_dir, traj_dir, plot_dir):  # temp files of a killed earlier run
+        remove_stale_temps(folder)
     files = _write_traj(traj_dir, "open_loop", base.open_loop)
     for name, run in runs.items():
         files += _write_traj(traj_dir, name, run.smoothed)

@@ -232,8 +232,10 @@ class Motion:
         lateral acceleration ``v <= sqrt(a_lat / |kappa|)`` and comes to rest at stops, then the
         sampled poses are interpolated by C2 splines.
         """
-        if not 10.0 <= length_m <= SIM_MAX_PROCEDURAL_LENGTH_M:  # also rejects nan
-            raise SimulationError(f"procedural: length_m must be in [10, {SIM_MAX_PROCEDURAL_LENGTH_M:g}] m, "
+        if length_m < 10.0:
+            raise SimulationError(f"procedural: length_m must be >= 10 m, got {length_m}")
+        if not length_m <= SIM_MAX_PROCEDURAL_LENGTH_M:  # also rejects nan
+            raise SimulationError(f"procedural: length_m must be <= {SIM_MAX_PROCEDURAL_LENGTH_M:g} m, "
                                   f"got {length_m}")
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), zlib.crc32(b"motion")]))
         ds = 0.5  # planning resolution along the path [m]

@@ -52,7 +52,9 @@ def test_run_sequence_never_leaves_a_folder_mixing_two_runs(tiny_dataset, tiny_c
     assert main(base + ["--gnss"]) == 0
     assert (out / "trajectories" / "smoothed_gnss.txt").is_file()
     (out / "mine.txt").write_text("a user's file is not ours to delete")
+    (out / "trajectories" / ".smoothed.txt.x1y2.tmp").write_text("killed mid-write")
     assert main(base) == 0
+    assert not (out / "trajectories" / ".smoothed.txt.x1y2.tmp").exists()
     assert not (out / "trajectories" / "smoothed_gnss.txt").exists()
     assert not (out / "trajectories" / "smoothed_gnss_cov.csv").exists()
     assert (out / "trajectories" / "smoothed.txt").is_file() and (out / "mine.txt").is_file()
