@@ -277,8 +277,8 @@ def _match_relative(t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasuremen
 
 def build_graph(t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement], imu: Optional[ImuSamples],
                 gnss: Sequence[GnssFix], init: InitialState, cfg: GraphConfig,
-                gravity_mps2: float, gnss_kernel: RobustKernel = RobustKernel.NONE
-                ) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
+                gravity_mps2: float, gnss_kernel: RobustKernel = RobustKernel.NONE,
+                quiet: bool = False) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
     """The whole-sequence graph and its initial values.
 
     Args:
@@ -287,6 +287,7 @@ def build_graph(t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement], 
         imu: body-frame IMU samples covering the sequence, or None (poses only).
         gnss: fixes; those outside ``[t_us[0], t_us[-1]]`` are skipped.
         gnss_kernel: M-estimator on the GNSS factors (the batch posterior gate's first solve).
+        quiet: no IMU-gap warning (a rebuild of a graph already reported).
     Raises:
         ValueError: inconsistent stamps, a state with neither relative pose nor IMU, bad values.
     """
@@ -330,7 +331,8 @@ def build_graph(t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement], 
         pos_w.append(T_w[:3, 3])
         vel_guess.append(vel_w)
         composed[j] = rel is not None
-    _warn_imu_gaps(bridged, t_us.size - 1, cfg)
+    if not quiet:
+        _warn_imu_gaps(bridged, t_us.size - 1, cfg)
     if use_imu:
         # Velocity guesses: central differences of the composed positions where both
         # neighbours are composed (second order; LM converges in a few iterations from there).
@@ -427,10 +429,10 @@ class BatchSmoother:
         gate = GnssGate(self.cfg.gnss_gate_chi2, self.cfg.gnss_gate_max_consecutive)
         posterior_gate = kept is None and len(gnss) > 0 and gate.enabled
         if n_rejected:  # the same variables, fewer GNSS factors
-            graph, _ = build_graph(t_us, rel_poses, imu, kept, init, self.cfg, self.gravity_mps2)
+            graph, _ = build_graph(t_us, rel_poses, imu, kept, init, self.cfg, self.gravity_mps2, quiet=True)
         elif posterior_gate:  # a first solve whose GNSS factors an outlier cannot drag far
             graph, _ = build_graph(t_us, rel_poses, imu, gnss, init, self.cfg, self.gravity_mps2,
-                                   gnss_kernel=RobustKernel.HUBER)
+                                   gnss_kernel=RobustKernel.HUBER, quiet=True)
         result = solve_batch(graph, values, self.cfg)
         t_us = _state_stamps(t_us)
         need_cov = self.cfg.compute_covariances or posterior_gate
@@ -439,7 +441,7 @@ class BatchSmoother:
         if posterior_gate:
             # No ISAM2 pass predicted the fixes: gate them against this solution, solve again.
             kept, gate = _gate_gnss_posterior(gnss, t_us, out, self.cfg)
-            graph, _ = build_graph(t_us, rel_poses, imu, kept, init, self.cfg, self.gravity_mps2)
+            graph, _ = build_graph(t_us, rel_poses, imu, kept, init, self.cfg, self.gravity_mps2, quiet=True)
             result = solve_batch(graph, result, self.cfg)
             cov = marginal_pose_covariances(graph, result, t_us.size) if self.cfg.compute_covariances else None
             out = result_from_values(t_us, result, imu is not None, cov)

@@ -304,6 +304,45 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _OncePerCause(logging.Filter):
+    """Let each warning text through once; count the repeats (:meth:`summary`).
+
+    The smoothed and the smoothed + GNSS trajectories, or a reader and the dataset that wraps
+    it, report the same cause; a Python ``warnings`` warning (``py.warnings``) is compared by its
+    message text, so a logged warning and the same text as a warning count as one cause.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.repeats: dict[str, int] = {}
+
+    @staticmethod
+    def _cause(record: logging.LogRecord) -> str:
+        text = record.getMessage()
+        if record.name == "py.warnings":  # "file:line: Category: message\n  source line"
+            text = text.splitlines()[0].split("Warning: ", 1)[-1]
+        return text
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.levelno < logging.WARNING or record.levelno >= logging.ERROR:
+            return True
+        if hasattr(record, "once_shown"):  # the same record at a second handler
+            return record.once_shown
+        cause = self._cause(record)
+        record.once_shown = cause not in self.repeats
+        if record.once_shown:
+            self.repeats[cause] = 0
+        else:
+            self.repeats[cause] += 1
+        return record.once_shown
+
+    def summary(self) -> str | None:
+        n = sum(self.repeats.values())
+        if not n:
+            return None
+        return f"{n} repeated warning(s) of {sum(1 for v in self.repeats.values() if v)} cause(s) not shown again"
+
+
 def _one_line(text: str) -> str:
     """A message on one line (a wrapped library message keeps its parts, joined by ' | ')."""
     return " | ".join(line.strip() for line in text.splitlines() if line.strip())
@@ -315,8 +354,14 @@ def main(argv: list[str] | None = None) -> int:
     level = logging.WARNING if args.quiet else (logging.DEBUG if args.verbose else logging.INFO)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     logging.captureWarnings(True)
+    once = _OncePerCause()
+    for handler in logging.getLogger().handlers:
+        handler.addFilter(once)
     try:
-        return args.func(args)
+        rc = args.func(args)
+        if once.summary():
+            log.info("%s", once.summary())
+        return rc
     except HybridError as err:
         print(f"hybrid {args.command}: error: {_one_line(str(err))}", file=sys.stderr)
         return 2
@@ -327,6 +372,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"hybrid {args.command}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        for handler in logging.getLogger().handlers:
+            handler.removeFilter(once)
 
 
 if __name__ == "__main__":

@@ -178,3 +178,16 @@ def test_read_only_out_folder(files, capsys):
     finally:
         ro.chmod(0o755)
     assert rc == 2 and len(err.strip().splitlines()) == 1 and "cannot write" in err
+
+
+def test_each_warning_cause_is_shown_once(tiny_dataset, tiny_checkpoint, tmp_path, caplog):
+    """The test drive has a camera blackout, a dropped radar scan and GNSS: the smoothed and the
+    smoothed + GNSS trajectories meet the same causes, each reported once."""
+    seq = next((tiny_dataset / "test").iterdir())
+    with caplog.at_level("INFO"):
+        rc = main(["run-sequence", str(seq), "--checkpoint", str(tiny_checkpoint), "--out",
+                   str(tmp_path / "r"), "--gnss"])
+    assert rc == 0
+    warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert warnings and len(warnings) == len(set(warnings)), warnings
+    assert any("repeated warning(s)" in r.getMessage() for r in caplog.records)
