@@ -1,7 +1,8 @@
 """The ``hybrid`` command line: argparse only, one library call per subcommand.
 
-Project errors (:class:`hybrid.errors.HybridError`) become one line on stderr and exit code 2;
-anything else is a bug and keeps its traceback.
+Project errors (:class:`hybrid.errors.HybridError`) and file-system errors (``OSError``: a full
+disk, no permission) become one line on stderr and exit code 2; anything else is a bug and
+keeps its traceback. Argument values are checked by argparse types (exit 2, one line).
 """
 from __future__ import annotations
 
@@ -15,6 +16,64 @@ from hybrid import __version__
 from hybrid.errors import HybridError
 
 log = logging.getLogger("hybrid")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line usage errors (no usage dump), exit code 2 as usual."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {value}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    value = _non_negative_int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {value}")
+    return value
+
+
+def _strength(text: str) -> float:
+    from hybrid.constants import SIM_MAX_STRENGTH
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0.0 <= value <= SIM_MAX_STRENGTH:  # also rejects nan
+        raise argparse.ArgumentTypeError(f"expected a strength in [0, {SIM_MAX_STRENGTH:g}], got {text}")
+    return value
+
+
+def _device(text: str) -> str:
+    """A torch device this build can use: ``auto``, ``cpu``, ``cuda`` or ``cuda:N``."""
+    if text == "auto":
+        return text
+    import torch
+
+    try:
+        dev = torch.device(text)
+    except (RuntimeError, ValueError):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a device; expected auto, cpu, cuda or "
+                                         "cuda:N") from None
+    if dev.type not in ("cpu", "cuda"):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected auto, cpu, cuda or cuda:N")
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            why = "this torch build has no CUDA" if torch.version.cuda is None else "no GPU is visible"
+            raise argparse.ArgumentTypeError(f"{text!r}: {why}; use --device cpu")
+        if dev.index is not None and dev.index >= torch.cuda.device_count():
+            raise argparse.ArgumentTypeError(f"{text!r}: only {torch.cuda.device_count()} GPU(s) visible")
+    return text
 
 
 def _add_config_args(p: argparse.ArgumentParser) -> None:
@@ -82,7 +141,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_train(args: argparse.Namespace) -> int:
     from hybrid.train.trainer import train
 
-    train(_load_cfg(args), data_dir=args.data, out_dir=args.out, resume=args.resume)
+    train(_load_cfg(args), data_dir=args.data, out_dir=args.out, resume=args.resume,
+          overwrite=args.overwrite)
     return 0
 
 
@@ -180,7 +240,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from hybrid.sim.sensor_config import RADAR_PRESETS
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="hybrid",
         description="RaCI-Net + GTSAM radar/camera/IMU odometry for adverse weather "
                     "(Boreas layout).",
@@ -229,12 +289,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "boreas-demo:boreas-2021-08-05-13-34:500:1000) or procedural[:LENGTH_M]")
     p.add_argument("--weather", default="sunny",
                    help="sunny, overcast, cloudy, snow, rain, night, glare or fog")
-    p.add_argument("--strength", type=float, default=1.0,
+    p.add_argument("--strength", type=_strength, default=1.0,
                    help="weather strength, 0 (none) .. 1 (default) .. 2 (extreme)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (same seed -> same bytes)")
+    p.add_argument("--seed", type=_non_negative_int, default=0,
+                   help="random seed >= 0 (same seed -> same bytes)")
     p.add_argument("--recipe", type=Path, default=None,
                    help="dataset recipe YAML (configs/sim/NAME.yaml): train/val/test splits")
-    p.add_argument("--workers", type=int, default=2, help="parallel processes for --recipe")
+    p.add_argument("--workers", type=_positive_int, default=2, help="parallel processes for --recipe")
     p.add_argument("--radar", default="cpu", choices=sorted(RADAR_PRESETS),
                    help="radar geometry: cpu (default, 272 bins of 0.25 m) or navtech (the real "
                         "Boreas Navtech, 3360 bins of 0.0596 m, as the Boreas devkit reads it); "
@@ -255,6 +316,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="dataset root with train/ and val/ folders of sequences")
     p.add_argument("--out", type=Path, required=True, help="run folder for checkpoints and logs")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    p.add_argument("--overwrite", action="store_true",
+                   help="start again in a run folder that holds an earlier run (its last.pt, "
+                        "best.pt and history.json are deleted); without it or --resume a "
+                        "non-empty OUT is refused")
     _add_config_args(p)
     p.set_defaults(func=cmd_train)
 
@@ -280,7 +345,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="batch Levenberg-Marquardt or incremental ISAM2 smoothing")
     p.add_argument("--gnss", action="store_true",
                    help="add GNSS factors (applanix/gnss.csv, or derived from ground truth)")
-    p.add_argument("--device", default=None, help="torch device (default: cuda if available)")
+    p.add_argument("--device", type=_device, default=None,
+                   help="torch device: auto, cpu, cuda or cuda:N (default: cuda if available)")
     _add_initial_pose_arg(p)
     p.add_argument("--json", action="store_true", help="print metrics.json instead of the table")
     p.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd",
@@ -329,20 +395,77 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _OncePerCause(logging.Filter):
+    """Let each warning text through once; count the repeats (:meth:`summary`).
+
+    The smoothed and the smoothed + GNSS trajectories, or a reader and the dataset that wraps
+    it, report the same cause; a Python ``warnings`` warning (``py.warnings``) is compared by its
+    message text, so a logged warning and the same text as a warning count as one cause.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.repeats: dict[str, int] = {}
+
+    @staticmethod
+    def _cause(record: logging.LogRecord) -> str:
+        text = record.getMessage()
+        if record.name == "py.warnings":  # "file:line: Category: message\n  source line"
+            text = text.splitlines()[0].split("Warning: ", 1)[-1]
+        return text
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.levelno < logging.WARNING or record.levelno >= logging.ERROR:
+            return True
+        if hasattr(record, "once_shown"):  # the same record at a second handler
+            return record.once_shown
+        cause = self._cause(record)
+        record.once_shown = cause not in self.repeats
+        if record.once_shown:
+            self.repeats[cause] = 0
+        else:
+            self.repeats[cause] += 1
+        return record.once_shown
+
+    def summary(self) -> str | None:
+        n = sum(self.repeats.values())
+        if not n:
+            return None
+        return f"{n} repeated warning(s) of {sum(1 for v in self.repeats.values() if v)} cause(s) not shown again"
+
+
+def _one_line(text: str) -> str:
+    """A message on one line (a wrapped library message keeps its parts, joined by ' | ')."""
+    return " | ".join(line.strip() for line in text.splitlines() if line.strip())
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     level = logging.WARNING if args.quiet else (logging.DEBUG if args.verbose else logging.INFO)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     logging.captureWarnings(True)
+    once = _OncePerCause()
+    for handler in logging.getLogger().handlers:
+        handler.addFilter(once)
     try:
-        return args.func(args)
+        rc = args.func(args)
+        if once.summary():
+            log.info("%s", once.summary())
+        return rc
     except HybridError as err:
-        print(f"hybrid {args.command}: error: {err}", file=sys.stderr)
+        print(f"hybrid {args.command}: error: {_one_line(str(err))}", file=sys.stderr)
+        return 2
+    except OSError as err:  # the file system's answer (full disk, permissions): not a bug
+        where = f": {err.filename}" if err.filename else ""
+        print(f"hybrid {args.command}: error: {err.strerror or err}{where}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"hybrid {args.command}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        for handler in logging.getLogger().handlers:
+            handler.removeFilter(once)
 
 
 if __name__ == "__main__":

@@ -58,7 +58,8 @@ from graphs.config import GraphConfig, SolverKind
 from graphs.smoother import IncrementalSmoother, InitialState
 from graphs.types import GnssFix, ImuSamples, RelativePoseMeasurement, StateEstimate
 from hybrid.bridge import adjoint, network_to_measurement, tangent_cov_to_network
-from hybrid.constants import GRAVITY_MPS2, US_PER_S
+from hybrid.constants import (GRAVITY_MPS2, MAX_ABS_POSITION_M, MAX_GNSS_SIGMA_M, MAX_IMU_ACC_MPS2,
+                              MAX_IMU_GYRO_RPS, MAX_STAMP_US, MIN_STAMP_US, US_PER_S)
 from hybrid.data.calib import Calibration
 from hybrid.data.camera import resize_camera
 from hybrid.data.config import DataConfig
@@ -180,10 +181,14 @@ def _stamp(sensor: str, t_us: Any) -> int:
     if isinstance(t_us, (bool, np.bool_)) or not isinstance(t_us, (int, np.integer)):
         raise DataError(f"{sensor}: expected an integer microsecond stamp t_us, got "
                         f"{t_us!r} ({type(t_us).__name__})")
+    if not MIN_STAMP_US <= int(t_us) <= MAX_STAMP_US:  # checked before any state changes
+        raise DataError(f"{sensor}: stamp t={int(t_us)} us outside {MIN_STAMP_US}..{MAX_STAMP_US} us "
+                        "(0 .. the year 2100 since the epoch): message rejected")
     return int(t_us)
 
 
-def _vector(sensor: str, t_us: int, name: str, value: Any, unit: str, n: int = 3) -> np.ndarray:
+def _vector(sensor: str, t_us: int, name: str, value: Any, unit: str, n: int = 3,
+            max_abs: float = np.inf) -> np.ndarray:
     try:
         a = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as err:
@@ -195,6 +200,9 @@ def _vector(sensor: str, t_us: int, name: str, value: Any, unit: str, n: int = 3
         raise DataError(f"{sensor} at t={t_us} us: {name} holds "
                         f"{int(np.size(a) - np.count_nonzero(np.isfinite(a)))} NaN/inf value(s) "
                         f"(expected finite [{unit}])")
+    if np.any(np.abs(a) > max_abs):
+        raise DataError(f"{sensor} at t={t_us} us: {name} = {a.tolist()} {unit} is outside the "
+                        f"plausible range +-{max_abs:.6g} {unit}: message rejected")
     return a
 
 
@@ -276,6 +284,7 @@ class Estimator:
         self._camera_out = False
         self._imu_gap_out = False
         self._n_states = 0
+        self.gnss_rejected = 0  # fixes the smoother's innovation gate kept out (graphs/gnss_gate.py)
 
     def reset(self, T_w_b0: Optional[np.ndarray] = None) -> None:
         """Forget everything (buffers, graph, network state) and start again at ``T_w_b0``
@@ -341,8 +350,8 @@ class Estimator:
             SyncError: stamp not after the previous IMU stamp. DataError: wrong shape, NaN/inf.
         """
         t = _stamp("IMU", t_us)
-        w = _vector("IMU", t, "omega_b", omega_b, "rad/s")
-        a = _vector("IMU", t, "acc_b", acc_b, "m/s^2")
+        w = _vector("IMU", t, "omega_b", omega_b, "rad/s", max_abs=MAX_IMU_GYRO_RPS)
+        a = _vector("IMU", t, "acc_b", acc_b, "m/s^2", max_abs=MAX_IMU_ACC_MPS2)
         self._check_order("IMU", t)
         self._last_t["IMU"] = t
         self._imu_t.append(t)
@@ -413,9 +422,9 @@ class Estimator:
             SyncError: stamp not after the previous fix's. DataError: wrong shape, NaN, sigma <= 0.
         """
         t = _stamp("GNSS", t_us)
-        pos = _vector("GNSS", t, "pos_enu", pos_enu, "m")
+        pos = _vector("GNSS", t, "pos_enu", pos_enu, "m", max_abs=MAX_ABS_POSITION_M)
         sig = np.broadcast_to(np.asarray(sigma_m, dtype=float), (3,)) if np.ndim(sigma_m) == 0 else sigma_m
-        sig = _vector("GNSS", t, "sigma_m", sig, "m")
+        sig = _vector("GNSS", t, "sigma_m", sig, "m", max_abs=MAX_GNSS_SIGMA_M)
         if np.any(sig <= 0):
             raise DataError(f"GNSS at t={t} us: sigma_m must be > 0 m, got {sig}")
         self._check_order("GNSS", t)
@@ -650,16 +659,22 @@ class Estimator:
              used_radar: bool, used_camera: bool, used_imu: bool, net_s: float,
              masks: Optional[dict[str, np.ndarray]] = None) -> PoseEstimate:
         t_start = time.perf_counter()
+        n_rejected = self._smoother.gnss_gate.n_rejected
         try:
             est = self._smoother.add_state(t_us, meas, samples, fixes)
         except ValueError as err:
             raise GraphError(f"Estimator: state at t={t_us} us: {err}") from err
+        rejected = self._smoother.gnss_gate.n_rejected - n_rejected
+        if rejected and not self.gnss_rejected:
+            log.warning("GNSS fix at t=%d us rejected by the innovation gate; later rejections are "
+                        "counted in Estimator.gnss_rejected", fixes[0].t_us)
+        self.gnss_rejected += rejected
         graph_s = time.perf_counter() - t_start
         if used_radar:
             self.timings["network_s"].append(net_s)
         self.timings["graph_s"].append(graph_s)
-        return self._record(est, pose, cov, used_radar, used_camera, used_imu, len(fixes), net_s,
-                            graph_s, masks=masks)
+        return self._record(est, pose, cov, used_radar, used_camera, used_imu, len(fixes) - rejected,
+                            net_s, graph_s, masks=masks)
 
     def _record(self, est: StateEstimate, pose, cov, used_radar: bool, used_camera: bool,
                 used_imu: bool, n_gnss: int, net_s: float, graph_s: float,

@@ -37,6 +37,7 @@ from hybrid.configio import to_yaml
 from hybrid.constants import US_PER_S
 from hybrid.data.sequence import BoreasSequence, find_sequences
 from hybrid.errors import DataError
+from hybrid.outdir import check_output_dir, clear_outputs
 from hybrid.geometry import inverse
 from hybrid.metrics import evaluate_trajectory
 from hybrid.pipeline.inference import ground_truth_trajectory, resolve_device
@@ -273,8 +274,10 @@ def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str =
         out["open_loop"]["error_acf"] = [None if not np.isfinite(a) else float(a) for a in acf]
         out["open_loop"]["frame_dt_s"] = float(np.median([(f.t1_us - f.t0_us) / US_PER_S for f in rel.frames]))
     for name, run in runs.items():
-        out[name] = record(name, run.smoothed, {"nees": pose_nees(run.smoothed_result, gt_body),
-                                                **coverage(run.smoothed_result, gt_body)})
+        stats = {"nees": pose_nees(run.smoothed_result, gt_body), **coverage(run.smoothed_result, gt_body)}
+        if run.gnss_fixes:  # fixes the innovation gate kept out (graphs/gnss_gate.py)
+            stats["gnss_fixes"], stats["gnss_rejected"] = len(run.gnss_fixes), run.smoothed_result.gnss_rejected
+        out[name] = record(name, run.smoothed, stats)
     return out
 
 
@@ -445,8 +448,20 @@ def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str |
     results: dict[str, dict[str, Any]] = {}
     from tqdm import tqdm
 
+    # An earlier evaluation's tables, plots and trajectories must not stand beside this one's.
+    out_root = check_output_dir(out_dir)
+    clear_outputs(out_root, ["results.json", "results.md", "per_sequence.csv", "per_length.csv",
+                             "per_weather.csv", "summary.csv", "config.yaml"]
+                  + [str(p.relative_to(out_root)) for pat in ("plots/*/*_trajectories.png", "plots/*/*_masks.png",
+                                                               "trajectories/**/*.txt", "trajectories/**/*.tum")
+                     for p in out_root.glob(pat)])
+
+    # Every checkpoint loads and every sequence's tables are checked before any network runs.
     models = [_Model(str(spec), overrides, config_path, dev, train_dir=data_dir / "train")
               for spec in checkpoints]
+    for model in models:
+        for p in seqs:
+            BoreasSequence(p, model.cfg.data).validate()
     graph, source = shared_graph(models)
     for model in models:
         spec = model.spec

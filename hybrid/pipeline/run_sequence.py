@@ -33,6 +33,7 @@ from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import CheckpointError
 from hybrid.geometry import inverse
 from hybrid.metrics import evaluate_trajectory
+from hybrid.outdir import check_output_dir, clear_outputs, remove_stale_temps
 from hybrid.pipeline import plots
 from hybrid.pipeline.inference import ground_truth_trajectory, resolve_device
 from hybrid.pipeline.smoothing import pose_nees, relative_pose_consistency
@@ -50,6 +51,18 @@ DEFAULT_WEATHER = "snow"
 DEFAULT_SEED = 11
 DEFAULT_SEQUENCE_DIR = "default-sequence"
 NO_GT = "no ground truth (applanix/radar_poses.csv): no error can be computed"
+# Every file a run may write (relative to OUT); cleared before a run writes its own, so that an
+# earlier run's files never stand beside this one's.
+_TRAJ_NAMES = ("open_loop", "smoothed", "smoothed_gnss")
+RUN_OUTPUTS = ("metrics.json", "config.yaml",
+               *(f"trajectories/{sub}{n}_{frame}{ext}"
+                 for n in _TRAJ_NAMES for ext in (".txt", ".tum")
+                 for sub, frame in (("", "radar"), ("gt/", "radar"), ("kitti_2d/", "radar"),
+                                    ("kitti_2d/gt/", "radar"), ("kitti_3d/", "applanix"),
+                                    ("kitti_3d/gt/", "applanix"))),
+               "trajectories/smoothed_cov.csv", "trajectories/smoothed_gnss_cov.csv",
+               *(f"plots/{p}.png" for p in ("trajectories", "segment_errors", "attention_masks",
+                                            "covariance_ellipses")))
 
 
 @dataclass
@@ -109,8 +122,7 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
 
     if rerun_path is not None:
         viewer.require_rerun()
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = check_output_dir(out_dir)  # nothing is created until there is something to write
     if checkpoint is None:
         checkpoint = DEFAULT_CHECKPOINT
         if not checkpoint.is_file():
@@ -120,6 +132,7 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     model, cfg, _ = load_model(checkpoint, dev, overrides, config_path)
     seq_path = Path(sequence) if sequence is not None else default_sequence(out_dir)
     seq = BoreasSequence(seq_path, cfg.data)
+    seq.validate()  # every table, the calibration and metadata, before the network runs
 
     with viewer.RadarMatchCapture(model) if rerun_path else contextlib.nullcontext() as capture:
         est = estimate_sequence(seq, model, cfg, mode, use_gnss, initial_pose, dev, progress)
@@ -148,6 +161,9 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     # the files (each with its ground truth beside it) the numbers are computed on.
     estimates = {"open_loop": est.open_loop, **{name: run.trajectory for name, run in est.runs.items()}}
     traj_dir, plot_dir = out_dir / "trajectories", out_dir / "plots"
+    clear_outputs(out_dir, RUN_OUTPUTS)  # an earlier run's files must not stand beside these
+    for folder in (out_dir, traj_dir, plot_dir):  # temp files of a killed earlier run
+        remove_stale_temps(folder)
     files: list[Path] = []
     for name, traj in estimates.items():
         stats: dict[str, Any] = {}
@@ -159,6 +175,8 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
             if gt is not None:
                 stats["nees"] = pose_nees(run.result, gt.T_world_sensor @ inverse(T_b_r))
             stats["graph_ms_per_frame"] = 1e3 * run.graph_seconds / n_frames
+            if run.gnss_fixes:  # fixes the innovation gate kept out (graphs/gnss_gate.py)
+                stats["gnss_fixes"], stats["gnss_rejected"] = len(run.gnss_fixes), run.result.gnss_rejected
         result = evaluate_trajectory(name, traj, seq.root, T_b_r, ground_truth=gt, stats=stats)
         metrics[name] = result.to_dict()
         if not result.protocols and result.ate is None:
