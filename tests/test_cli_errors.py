@@ -15,7 +15,7 @@ import pytest
 import torch
 
 from hybrid.cli import main
-from hybrid.train.checkpoint import FORMAT
+from hybrid.checkpoint import FORMAT
 
 
 def run_cli(argv: list[str], capsys) -> tuple[int, str]:

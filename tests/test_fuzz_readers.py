@@ -25,7 +25,7 @@ from hybrid.data.imu import IMU_CSV_HEADER, read_imu_csv
 from hybrid.data.poses import POSE_CSV_HEADER, read_pose_csv
 from hybrid.data.radar import decode_radar_png
 from hybrid.errors import HybridError
-from hybrid.train.checkpoint import FORMAT, load_checkpoint
+from hybrid.checkpoint import FORMAT, load_checkpoint
 
 FUZZ = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 T0_US = 1_630_000_000_000_000

@@ -15,6 +15,8 @@ from hybrid.errors import ConfigError, DataError
 
 # The first GNSS fix at least this far from the first one gives the initial heading [m].
 GNSS_HEADING_BASELINE_M = 20.0
+# How many fixes beyond that baseline vote (median) on the heading point.
+GNSS_HEADING_VOTES = 5
 
 
 def parse_pose(text: str) -> np.ndarray:
@@ -67,10 +69,19 @@ def pose_from_gnss(fixes: list[GnssFix], lever_arm_b_m=(0.0, 0.0, 0.0)) -> np.nd
 
 
 def _heading_fix(fixes: list[GnssFix]) -> GnssFix | None:
+    """The fix the initial heading points at: the first ``GNSS_HEADING_VOTES`` fixes at least
+    ``GNSS_HEADING_BASELINE_M`` from the first one, reduced to their component-wise median (stamp
+    and sigma of the middle one). A single outlier fix (a multipath jump lands far from the first
+    fix at once) cannot set the heading on its own: it is outvoted by its neighbours."""
     p0 = np.asarray(fixes[0].pos_enu, float)
-    return next((f for f in fixes
-                 if np.linalg.norm(np.asarray(f.pos_enu, float)[:2] - p0[:2]) >= GNSS_HEADING_BASELINE_M),
-                None)
+    far = [f for f in fixes
+           if np.linalg.norm(np.asarray(f.pos_enu, float)[:2] - p0[:2]) >= GNSS_HEADING_BASELINE_M]
+    if not far:
+        return None
+    votes = far[:GNSS_HEADING_VOTES]
+    pos = np.median(np.array([f.pos_enu for f in votes], float), axis=0)
+    mid = votes[len(votes) // 2]
+    return dataclasses.replace(mid, pos_enu=pos)
 
 
 def gnss_start_sigmas(fixes: list[GnssFix]) -> tuple[float, float]:

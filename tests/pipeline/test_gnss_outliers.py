@@ -60,8 +60,14 @@ def test_run_sequence_counts_the_rejected_fixes(tiny_dataset, tiny_checkpoint, t
     # the one-epoch tiny network claims metres of uncertainty per frame: its outliers must be
     # farther off than a trained one's to be told apart from drift
     move_fixes(seq, [1, 3, 5, 7], offset_m=300.0)  # not in a row: a repeated offset is drift
+    # The gate alone is under test: start from the true first pose (half of these fixes are
+    # outliers, too many for the GNSS start's heading vote, hybrid/pipeline/initial_pose.py).
+    cfg = tiny_config()
+    s = BoreasSequence(seq, cfg.data)
+    T_enu_b0 = s.poses("radar").T_enu_sensor[0] @ np.linalg.inv(s.calib.T_applanix_radar)
+    start = ",".join(f"{v:.9f}" for v in T_enu_b0[:3].ravel())
     rc = main(["run-sequence", str(seq), "--checkpoint", str(tiny_checkpoint), "--out",
-               str(tmp_path / "run"), "--gnss"])
+               str(tmp_path / "run"), "--gnss", f"--initial-pose={start}"])
     assert rc == 0
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())["smoothed_gnss"]
     # fixes outside the radar states have no interval to attach to and are not counted
