@@ -5,7 +5,10 @@ used by training validation: frames are fed in chunks of consecutive frames (eac
 encoded once); the LSTM state and the encodings of the scan/image two chunks share are carried
 from chunk to chunk and reset after a gap (frames spanning a radar gap are dropped by the reader,
 so the state would otherwise bridge an unseen interval). It gives the engine's outputs
-(``tests/test_engine.py``) and is faster on many frames (``benchmarks/bench_replay.py``).
+(``tests/test_engine.py``: relative poses to 1e-5, the same camera flags). With 2 CPU threads it
+is 4.3x faster than the engine's per-frame step with 2 threads, and about as fast as that step
+with 1 thread, which is what the replay uses (``benchmarks/bench_replay.py``, numbers in
+``hybrid.pipeline.replay.REPLAY_CPU_THREADS``).
 """
 from __future__ import annotations
 

@@ -22,6 +22,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from graphs.config import GraphConfig, SolverKind
 from graphs.smoother import run_smoother
@@ -37,6 +38,12 @@ from hybrid.pipeline.sources import RelativePoses
 from hybrid.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
+
+# Torch CPU threads for the replay's per-frame network steps. One frame is a small batch: with 2
+# threads the step spends its time synchronising (benchmarks/bench_replay.py, 216 frames of the
+# main job's drive on the shared 2-core machine: 2478 ms/frame with 2 threads, 595 with 1; the
+# batched path with 2 threads 582).
+REPLAY_CPU_THREADS = 1
 
 @dataclass(frozen=True)
 class Replay:
@@ -92,6 +99,36 @@ def _messages(seq: BoreasSequence, use_camera: bool, fixes: list[GnssFix]
     return [tuple(int(v) for v in m) for m in msgs[order]]
 
 
+def _push_all(est: Estimator, seq: BoreasSequence, msgs, imu, gnss_fixes: list[GnssFix], bar
+              ) -> list[PoseEstimate]:
+    """Push the messages ``(t_us, kind, index)`` in order; returns every estimate."""
+    out: list[PoseEstimate] = []
+    for t_us, kind, k in msgs:
+        if kind == 0:
+            got = est.push_imu(t_us, imu.omega[k], imu.acc[k])
+        elif kind == 1:
+            f = gnss_fixes[k]
+            got = est.push_gnss(t_us, f.pos_enu, f.sigma_m)
+        elif kind == 2:
+            try:
+                scan = seq.load_radar(k)
+            except DataError as err:  # an unreadable scan is a dropped scan
+                log.warning("%s: radar scan %d unusable, skipped: %s", seq.name, k, err)
+                continue
+            got = est.push_radar(t_us, scan)
+        else:
+            try:
+                rgb = seq.load_camera(k)
+            except DataError as err:
+                log.warning("%s: camera image %d unusable, skipped: %s", seq.name, k, err)
+                continue
+            got = est.push_camera(t_us, rgb)
+        out += got
+        if bar is not None:
+            bar.update(sum(e.used_radar for e in got))
+    return out + est.flush()
+
+
 def replay_sequence(seq: BoreasSequence, model, cfg, T_w_b0: np.ndarray,
                     gnss_fixes: list[GnssFix] = (), graph_cfg: GraphConfig | None = None,
                     device="cpu", progress: bool = False) -> Replay:
@@ -119,31 +156,13 @@ def replay_sequence(seq: BoreasSequence, model, cfg, T_w_b0: np.ndarray,
         from tqdm import tqdm
 
         bar = tqdm(total=max(len(seq.radar_stamps_us) - 1, 0), desc=f"engine {seq.name}", unit="frame")
-    out: list[PoseEstimate] = []
-    for t_us, kind, k in msgs:
-        if kind == 0:
-            got = est.push_imu(t_us, imu.omega[k], imu.acc[k])
-        elif kind == 1:
-            f = gnss_fixes[k]
-            got = est.push_gnss(t_us, f.pos_enu, f.sigma_m)
-        elif kind == 2:
-            try:
-                scan = seq.load_radar(k)
-            except DataError as err:  # an unreadable scan is a dropped scan
-                log.warning("%s: radar scan %d unusable, skipped: %s", seq.name, k, err)
-                continue
-            got = est.push_radar(t_us, scan)
-        else:
-            try:
-                rgb = seq.load_camera(k)
-            except DataError as err:
-                log.warning("%s: camera image %d unusable, skipped: %s", seq.name, k, err)
-                continue
-            got = est.push_camera(t_us, rgb)
-        out += got
-        if bar is not None:
-            bar.update(sum(e.used_radar for e in got))
-    out += est.flush()
+    threads = torch.get_num_threads()
+    if torch.device(device).type == "cpu":
+        torch.set_num_threads(REPLAY_CPU_THREADS)
+    try:
+        out = _push_all(est, seq, msgs, imu, list(gnss_fixes), bar)
+    finally:
+        torch.set_num_threads(threads)
     if bar is not None:
         bar.close()
     net = [e for e in out if e.used_radar]
