@@ -15,8 +15,9 @@ from hybrid.errors import ConfigError, DataError
 
 # The first GNSS fix at least this far from the first one gives the initial heading [m].
 GNSS_HEADING_BASELINE_M = 20.0
-# How many fixes beyond that baseline vote (median) on the heading point.
-GNSS_HEADING_VOTES = 5
+# How many fixes beyond that baseline vote (median) on the heading point: one outlier among
+# them is outvoted; more votes reach farther along the track, where a curve bends the chord.
+GNSS_HEADING_VOTES = 3
 
 
 def parse_pose(text: str) -> np.ndarray:
