@@ -10,6 +10,7 @@ import argparse
 import json
 import logging
 import sys
+import warnings
 from pathlib import Path
 
 from hybrid import __version__
@@ -449,7 +450,11 @@ def main(argv: list[str] | None = None) -> int:
     for handler in logging.getLogger().handlers:
         handler.addFilter(once)
     try:
-        rc = args.func(args)
+        # Every warning reaches the once-per-cause filter (Python's own registry would drop the
+        # repeats before they are counted, and keep state between in-process runs).
+        with warnings.catch_warnings():
+            warnings.simplefilter("always")
+            rc = args.func(args)
         if once.summary():
             log.info("%s", once.summary())
         return rc

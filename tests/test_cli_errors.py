@@ -5,6 +5,7 @@ One row per case; each runs ``hybrid.cli.main`` in-process. ``{tmp}``, ``{file}`
 """
 from __future__ import annotations
 
+import logging
 import os
 import pickle
 import shutil
@@ -190,4 +191,20 @@ def test_each_warning_cause_is_shown_once(tiny_dataset, tiny_checkpoint, tmp_pat
     assert rc == 0
     warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
     assert warnings and len(warnings) == len(set(warnings)), warnings
-    assert any("repeated warning(s)" in r.getMessage() for r in caplog.records)
+
+
+def test_once_per_cause_filter_counts_repeats():
+    from hybrid.cli import _OncePerCause
+
+    once = _OncePerCause()
+
+    def rec(msg: str, name: str = "hybrid", level: int = logging.WARNING) -> logging.LogRecord:
+        return logging.LogRecord(name, level, __file__, 1, msg, None, None)
+
+    assert once.filter(rec("radar gap at 5 s"))
+    assert not once.filter(rec("radar gap at 5 s"))
+    # the same text as a Python warning is the same cause
+    assert not once.filter(rec("x.py:3: GapWarning: radar gap at 5 s\n  code", name="py.warnings"))
+    assert once.filter(rec("IMU gap at 9 s"))
+    assert once.filter(rec("an error", level=logging.ERROR)) and once.filter(rec("info", level=logging.INFO))
+    assert once.summary() == "2 repeated warning(s) of 1 cause(s) not shown again"
