@@ -50,11 +50,12 @@ def test_run_sequence_never_leaves_a_folder_mixing_two_runs(tiny_dataset, tiny_c
     out = tmp_path / "run"
     base = ["run-sequence", str(seq), "--checkpoint", str(tiny_checkpoint), "--out", str(out)]
     assert main(base + ["--gnss"]) == 0
-    assert (out / "trajectories" / "smoothed_gnss.txt").is_file()
+    gnss_files = [p.relative_to(out) for p in out.glob("trajectories/**/smoothed_gnss_*")]
+    assert len(gnss_files) == 13, gnss_files  # as estimated, 2d, 3d, each with its gt (txt + tum); cov
+    assert (out / "trajectories" / "smoothed_gnss_cov.csv").is_file()
     (out / "mine.txt").write_text("a user's file is not ours to delete")
-    (out / "trajectories" / ".smoothed.txt.x1y2.tmp").write_text("killed mid-write")
+    (out / "trajectories" / ".smoothed_radar.txt.x1y2.tmp").write_text("killed mid-write")
     assert main(base) == 0
     assert not (out / "trajectories" / ".smoothed.txt.x1y2.tmp").exists()
-    assert not (out / "trajectories" / "smoothed_gnss.txt").exists()
-    assert not (out / "trajectories" / "smoothed_gnss_cov.csv").exists()
-    assert (out / "trajectories" / "smoothed.txt").is_file() and (out / "mine.txt").is_file()
+    assert not list(out.glob("trajectories/**/smoothed_gnss*"))
+    assert (out / "trajectories" / "smoothed_radar.txt").is_file() and (out / "mine.txt").is_file()
