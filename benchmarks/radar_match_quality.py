@@ -13,6 +13,12 @@ the image are left out). Prints per checkpoint:
 * the SVD (Kabsch) pose ``[t_x, t_y, yaw]`` against the truth: RMSE and the correlation of t_x,
   next to the spread of the true t_x (an RMSE at the spread means no information).
 
+* the inlier share: matches within ``network.inliers.INLIER_RADIUS_M`` (1 m) of the truth, over
+  all keypoints in view, and as the share of the SVD's weight that sits on them (product weights
+  of the encoder, after its range mask);
+* for a model with ``model.pose_prior=imu_radar``: the share of the inlier classifier's weight on
+  true inliers and the RMSE of the prior's translation (the inlier fit at the gyro's yaw) and yaw.
+
 An untrained encoder's pseudo-points fall near the image centre (median error ~50 m at the
 default 128 m image); a matcher that works has most strong keypoints within 1 m.
 """
@@ -30,7 +36,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from hybrid.data.dataset import FrameWindowDataset, collate  # noqa: E402
 from hybrid.errors import HybridError  # noqa: E402
 from hybrid.pipeline.inference import load_model  # noqa: E402
+from network.inliers import INLIER_RADIUS_M  # noqa: E402
 from network.kabsch import position_in_next_scan  # noqa: E402
+from network.prior import frame_dt_from_stamps  # noqa: E402
 
 
 def match_quality(checkpoint: Path, data: Path, split: str, n_sequences: int, n_windows: int
@@ -52,6 +60,7 @@ def match_quality(checkpoint: Path, data: Path, split: str, n_sequences: int, n_
     idx = np.unique(np.linspace(0, len(ds) - 1, n_windows).astype(int))
     half_m = 0.5 * cfg.model.radar_px * cfg.model.radar_res_m
     errs, strong, poses, truths = [], [], [], []
+    svd_share, clf_share, prior_poses = [], [], []
     with torch.no_grad():
         for start in range(0, len(idx), 4):
             b = collate([ds[int(i)] for i in idx[start:start + 4]])
@@ -66,11 +75,31 @@ def match_quality(checkpoint: Path, data: Path, split: str, n_sequences: int, n_
             strong.append(dist[in_view & top])
             poses.append(enc.pose_aux.reshape(-1, 3))
             truths.append(truth.reshape(-1, 3))
+            inlier = (dist < INLIER_RADIUS_M) & in_view
+            svd_share.append((weights * inlier).sum() / weights.sum().clamp_min(1e-12))
+            if hasattr(model, "radar_inliers"):
+                out = model(b["radar"], b["camera"], b["imu"], camera_valid=b["camera_valid"],
+                            radar_valid=b["radar_valid"], frame_dt_s=frame_dt_from_stamps(b["t_us"]),
+                            R_pose_body=b["R_pose_body"])
+                prob = torch.sigmoid(out.radar_inlier_logits) * enc.evidence.in_range
+                clf_share.append((prob * inlier).sum() / prob.sum().clamp_min(1e-12))
+                prior_poses.append(out.prior_pose[..., [0, 1, 5]].reshape(-1, 3))
     err, err_top = torch.cat(errs), torch.cat(strong)
     pose, truth = torch.cat(poses).numpy(), torch.cat(truths).numpy()
     rmse = np.sqrt(np.mean((pose - truth) ** 2, axis=0))
     corr = float(np.corrcoef(pose[:, 0], truth[:, 0])[0, 1]) if pose[:, 0].std() > 0 else float("nan")
+    q: dict[str, float] = {}
+    if prior_poses:
+        prior = torch.cat(prior_poses).numpy()
+        prior_rmse = np.sqrt(np.mean((prior - truth) ** 2, axis=0))
+        q.update(inlier_weight_share=float(torch.stack(clf_share).mean()),
+                 prior_t_rmse_m=float(np.sqrt(prior_rmse[0] ** 2 + prior_rmse[1] ** 2)),
+                 prior_yaw_rmse_deg=float(np.degrees(prior_rmse[2])))
     return {
+        **q,
+        "inlier_share": float((err < INLIER_RADIUS_M).float().mean()),
+        "svd_inlier_weight_share": float(torch.stack(svd_share).mean()),
+        "svd_t_rmse_m": float(np.sqrt(rmse[0] ** 2 + rmse[1] ** 2)),
         "frames": float(len(pose)),
         "median_err_m": float(err.median()), "within_1m": float((err < 1.0).float().mean()),
         "top_median_err_m": float(err_top.median()), "top_within_1m": float((err_top < 1.0).float().mean()),
@@ -92,7 +121,8 @@ def main() -> int:
     if args.threads > 0:
         torch.set_num_threads(args.threads)
     header = (f"{'checkpoint':<40} {'frames':>6} {'med err m':>9} {'<1 m':>6} {'top med':>8} "
-              f"{'top <1 m':>8} {'svd tx rmse':>11} {'ty':>6} {'yaw °':>6} {'tx corr':>7} {'tx std':>6}")
+              f"{'top <1 m':>8} {'svd tx rmse':>11} {'ty':>6} {'yaw °':>6} {'tx corr':>7} {'tx std':>6} "
+              f"{'svd w on inl':>12} {'clf w on inl':>12} {'prior t rmse':>12} {'prior yaw °':>11}")
     print(header)
     print("-" * len(header))
     for ckpt in args.checkpoints:
@@ -104,7 +134,9 @@ def main() -> int:
         print(f"{str(ckpt)[-40:]:<40} {q['frames']:>6.0f} {q['median_err_m']:>9.2f} {q['within_1m']:>6.1%} "
               f"{q['top_median_err_m']:>8.2f} {q['top_within_1m']:>8.1%} {q['svd_tx_rmse_m']:>11.3f} "
               f"{q['svd_ty_rmse_m']:>6.3f} {q['svd_yaw_rmse_deg']:>6.2f} {q['svd_tx_corr']:>7.2f} "
-              f"{q['true_tx_std_m']:>6.3f}")
+              f"{q['true_tx_std_m']:>6.3f} {q['svd_inlier_weight_share']:>12.1%} "
+              f"{q.get('inlier_weight_share', float('nan')):>12.1%} {q.get('prior_t_rmse_m', float('nan')):>12.3f} "
+              f"{q.get('prior_yaw_rmse_deg', float('nan')):>11.3f}")
     return 0
 
 

@@ -554,7 +554,10 @@ class Estimator:
                                   camera_valid=torch.tensor([cam_valid], dtype=torch.bool, device=dev),
                                   radar_valid=torch.ones(1, 2, dtype=torch.bool, device=dev),
                                   state=self._net_state,
-                                  cache=self._net_cache if self._net_cache_t_us == iv.t0_us else None)
+                                  cache=self._net_cache if self._net_cache_t_us == iv.t0_us else None,
+                                  frame_dt_s=torch.tensor([(iv.t1_us - iv.t0_us) * 1e-6], device=dev),
+                                  R_pose_body=torch.from_numpy(
+                                      np.ascontiguousarray(self._T_b_pose[:3, :3].T, dtype=np.float32)).to(dev))
         self._net_state = out.state
         if self.options.cache_encodings:  # valid for the next frame that starts at this stamp
             self._net_cache, self._net_cache_t_us = out.cache, iv.t1_us

@@ -31,6 +31,26 @@ class CovarianceMode(str, enum.Enum):
     FULL = "full"  # Cholesky factor: 6 log-variances of its diagonal + 15 off-diagonal entries
 
 
+class PosePrior(str, enum.Enum):
+    """What the pose head refines (``network.prior``).
+
+    ``none`` is the paper's pure regression. ``imu``: the rotation of the frame's integrated gyro
+    (in the pose frame), the translation from the training mean. ``imu_radar``: that rotation and
+    the radar translation of a weighted fit of the matches at the gyro's yaw (radar frame only).
+    """
+
+    NONE = "none"
+    IMU = "imu"
+    IMU_RADAR = "imu_radar"
+
+
+class RadarMatchWeights(str, enum.Enum):
+    """How the radar encoder weights its matches in the SVD (``network.radar_encoder``)."""
+
+    PRODUCT = "product"  # keypoint score x pseudo-point score x descriptor similarity (the paper)
+    LEARNED = "learned"  # an inlier classifier on per-match evidence (``network.inliers``)
+
+
 class MissingCamera(str, enum.Enum):
     """What replaces the camera feature of a frame whose image pair is not valid."""
 
@@ -73,6 +93,11 @@ class ModelConfig:
     radar_match_chunk: int = 64
     radar_desc_proj_channels: int = 4  # Δdesc channels after a learned 1x1 projection
     radar_feature_dim: int = 128
+    # Keypoints farther than this from the radar get weight 0 (no returns there: the image
+    # corners lie beyond the sensor's range); 0 = no range mask.
+    radar_max_range_m: float = 0.0
+    radar_match_weights: RadarMatchWeights = RadarMatchWeights.PRODUCT
+    radar_inlier_hidden_dim: int = 16
 
     # --- camera encoder (RAFT-small-like, from scratch) ---
     camera_encoder_channels: tuple[int, int, int] = (16, 24, 32)  # stem/layer1, layer2, layer3
@@ -97,6 +122,7 @@ class ModelConfig:
     temporal_hidden_dim: int = 128
     temporal_layers: int = 1
     pose_head_hidden_dim: int = 64
+    pose_prior: PosePrior = PosePrior.NONE
     covariance: CovarianceMode = CovarianceMode.DIAG
     covariance_head_hidden_dim: int = 64
     log_var_min: float = -12.0  # clamp of predicted log-variances [log m^2 / log rad^2]
@@ -106,7 +132,8 @@ class ModelConfig:
         problems: list[str] = []
         # Accept plain strings when constructed directly (the YAML loader converts already).
         for name, enum_cls in (("fusion", FusionMode), ("covariance", CovarianceMode),
-                               ("missing_camera", MissingCamera)):
+                               ("missing_camera", MissingCamera),
+                               ("pose_prior", PosePrior), ("radar_match_weights", RadarMatchWeights)):
             value = getattr(self, name)
             if not isinstance(value, enum_cls):
                 try:
@@ -136,6 +163,12 @@ class ModelConfig:
             )
         if self.radar_match_chunk < 0:
             problems.append(f"radar_match_chunk must be >= 0, got {self.radar_match_chunk}")
+        if self.radar_max_range_m < 0.0:
+            problems.append(f"radar_max_range_m must be >= 0 m (0: no mask), got {self.radar_max_range_m}")
+        if self.pose_prior is not PosePrior.NONE and not self.use_imu:
+            problems.append(f"pose_prior={self.pose_prior.value} needs use_imu (the gyro gives its rotation)")
+        if self.pose_prior is PosePrior.IMU_RADAR and not self.use_radar:
+            problems.append("pose_prior=imu_radar needs use_radar (the radar fit gives its translation)")
         if self.radar_res_m <= 0.0:
             problems.append(f"radar_res_m must be > 0 m/px, got {self.radar_res_m}")
         if self.radar_match_temperature <= 0.0:
@@ -163,7 +196,7 @@ class ModelConfig:
             "radar_desc_proj_channels", "radar_feature_dim", "camera_fmap_dim", "camera_hidden_dim",
             "camera_context_dim", "camera_motion_dim", "camera_feature_dim", "imu_hidden_dim",
             "imu_layers", "attention_hidden_dim", "temporal_hidden_dim", "temporal_layers",
-            "pose_head_hidden_dim", "covariance_head_hidden_dim",
+            "pose_head_hidden_dim", "covariance_head_hidden_dim", "radar_inlier_hidden_dim",
         ):
             if getattr(self, name) < 1:
                 problems.append(f"{name} must be >= 1, got {getattr(self, name)}")

@@ -25,16 +25,23 @@ class PoseHead(nn.Module):
     training targets with :meth:`set_normalisation` (defaults: mean 0, std 1). Without them the
     last layer must learn outputs that span ~2 m forward and ~1e-3 rad in roll at once, which
     Adam with a small learning rate does not reach in a CPU-sized training budget.
+
+    Residual mode (a pose prior, ``network.prior``): ``pose = prior + pose_std * MLP(h)`` with the
+    last layer initialised to zero, so the untrained head returns the prior.
     """
 
     pose_mean: torch.Tensor
     pose_std: torch.Tensor
 
-    def __init__(self, in_dim: int, hidden_dim: int) -> None:
+    def __init__(self, in_dim: int, hidden_dim: int, residual: bool = False) -> None:
         super().__init__()
+        self.residual = residual
         self.register_buffer("pose_mean", torch.zeros(POSE_DIM))
         self.register_buffer("pose_std", torch.ones(POSE_DIM))
         self.mlp = nn.Sequential(nn.Linear(in_dim, hidden_dim), nn.LeakyReLU(0.1), nn.Linear(hidden_dim, POSE_DIM))
+        if residual:  # an untrained residual head returns the prior exactly
+            nn.init.zeros_(self.mlp[-1].weight)
+            nn.init.zeros_(self.mlp[-1].bias)
 
     def set_normalisation(self, mean: torch.Tensor, std: torch.Tensor) -> None:
         """Set the buffers in place. Args: mean, std ``(6,)`` ``[m x3, rad x3]``; std > 0."""
@@ -42,7 +49,13 @@ class PoseHead(nn.Module):
         self.pose_mean.copy_(mean)
         self.pose_std.copy_(std)
 
-    def forward(self, h: torch.Tensor) -> torch.Tensor:
+    def forward(self, h: torch.Tensor, prior: torch.Tensor | None = None) -> torch.Tensor:
+        """``pose_mean + pose_std * MLP(h)``; in residual mode ``prior + pose_std * MLP(h)``
+        (prior ``(B, W, 6)``, required there)."""
+        if self.residual:
+            if prior is None:
+                raise ValueError("PoseHead: a residual head needs the prior pose (B, W, 6)")
+            return prior + self.pose_std * self.mlp(h)
         return self.pose_mean + self.pose_std * self.mlp(h)
 
 

@@ -70,10 +70,16 @@ def sample_at(feature_map: torch.Tensor, uv_px: torch.Tensor, image_px: int) -> 
 def _match_block(
     desc_kp: torch.Tensor, desc_tgt: torch.Tensor, cells_uv: torch.Tensor, inv_temperature: float
 ) -> torch.Tensor:
-    """Softmax-weighted mean target cell for a block of keypoints: ``(B, n, C) -> (B, n, 2)``."""
+    """Softmax-weighted mean target cell for a block of keypoints: ``(B, n, C) -> (B, n, 4)``
+    ``[u, v, spread, lse]``: the pseudo-point [px], the variance of the softmax around it
+    (``Σ_j p_ij |uv_j - uv_i|²`` [px²], the match's confidence: small for a single sharp peak)
+    and ``logsumexp_j`` of the logits (the normaliser of the target-cell classification)."""
     logits = (desc_kp @ desc_tgt) * inv_temperature  # (B, n, cells) = d_i · D_j / T
     prob = torch.softmax(logits, dim=-1)
-    return prob @ cells_uv  # pseudo-point = Σ_j p_ij uv_j
+    uv = prob @ cells_uv  # pseudo-point = Σ_j p_ij uv_j
+    second = prob @ (cells_uv * cells_uv).sum(-1, keepdim=True)  # Σ_j p_ij |uv_j|²
+    spread = (second - (uv * uv).sum(-1, keepdim=True)).clamp_min(0.0)
+    return torch.cat([uv, spread, torch.logsumexp(logits, dim=-1, keepdim=True)], dim=-1)
 
 
 def softmax_match(
@@ -82,6 +88,7 @@ def softmax_match(
     stride: int,
     temperature: float,
     chunk: int,
+    with_stats: bool = False,
 ) -> torch.Tensor:
     """Pseudo-points of keypoints in the target scan (dense softmax matcher).
 
@@ -96,8 +103,10 @@ def softmax_match(
         stride: target map stride w.r.t. the full-resolution image.
         temperature: softmax temperature (0.01 in the paper).
         chunk: keypoints per block; 0 = all at once.
+        with_stats: also return each match's softmax spread and logsumexp.
     Returns:
-        ``(B, N, 2)`` pseudo-points ``[u, v]`` in full-resolution pixels.
+        ``(B, N, 2)`` pseudo-points ``[u, v]`` in full-resolution pixels; with ``with_stats``
+        ``(B, N, 4)`` ``[u, v, spread px², logsumexp]`` (see :func:`_match_block`).
     """
     check_shape("desc_kp", desc_kp, (None, None, None), "(B, N, C)")
     batch, n_kp, channels = desc_kp.shape
@@ -107,7 +116,8 @@ def softmax_match(
     cells_uv = pixel_grid(height, width, stride, desc_kp)  # (cells, 2)
     inv_t = 1.0 / temperature
     if chunk <= 0 or chunk >= n_kp:
-        return _match_block(desc_kp, desc_tgt, cells_uv, inv_t)
+        out = _match_block(desc_kp, desc_tgt, cells_uv, inv_t)
+        return out if with_stats else out[..., :2]
     blocks = []
     for start in range(0, n_kp, chunk):
         block = desc_kp[:, start:start + chunk]
@@ -115,4 +125,5 @@ def softmax_match(
             blocks.append(checkpoint(_match_block, block, desc_tgt, cells_uv, inv_t, use_reentrant=False))
         else:
             blocks.append(_match_block(block, desc_tgt, cells_uv, inv_t))
-    return torch.cat(blocks, dim=1)
+    out = torch.cat(blocks, dim=1)
+    return out if with_stats else out[..., :2]

@@ -12,6 +12,7 @@ from __future__ import annotations
 import torch
 
 from network.config import CovarianceMode
+from network.inliers import inlier_labels, inlier_loss
 from network.kabsch import radar_match_loss, radar_svd_loss
 from network.photometric import photometric_flow_loss
 from network.shapes import check_shape
@@ -111,6 +112,8 @@ def raci_loss(
     camera_flow: torch.Tensor | None = None,
     camera_frame_valid: torch.Tensor | None = None,
     camera_photometric_weight: float = 0.0,
+    radar_inlier_logits: torch.Tensor | None = None,
+    radar_inlier_weight: float = 0.0,
 ) -> dict[str, torch.Tensor]:
     """The training objective.
 
@@ -136,9 +139,13 @@ def raci_loss(
         camera ``(B, W+1, 3, H, W)``, camera_flow ``(B, W, 2, H/8, W/8)`` (the network's
             ``camera_flow``), camera_frame_valid ``(B, W)``: used when
             ``camera_photometric_weight > 0`` (:func:`network.photometric.photometric_flow_loss`).
+        radar_inlier_logits ``(B, W, N)`` (the network's, ``pose_prior=imu_radar``): with
+            ``radar_matches``, ``radar_target`` and ``radar_half_extent_m``, the binary
+            cross-entropy of each match's inlier logit against the true motion's label
+            (:func:`network.inliers.inlier_loss`), used when ``radar_inlier_weight > 0``.
     Returns:
-        dict with ``total``, ``mse`` and, when computed, ``nll``, ``radar_svd``, ``radar_match``
-        and ``camera_photo``.
+        dict with ``total``, ``mse`` and, when computed, ``nll``, ``radar_svd``, ``radar_match``,
+        ``radar_inlier`` and ``camera_photo``.
     """
     terms = {"mse": weighted_mse(pose, target, weights)}
     total = terms["mse"]
@@ -165,6 +172,14 @@ def raci_loss(
         terms["radar_match"] = radar_match_loss(radar_matches[0], radar_matches[1], radar_target,
                                                 radar_half_extent_m)
         total = total + radar_match_weight * terms["radar_match"]
+    if radar_inlier_weight > 0:
+        if radar_inlier_logits is None or radar_matches is None or radar_target is None:
+            raise ValueError("raci_loss: radar_inlier_weight > 0 needs radar_inlier_logits, radar_matches "
+                             "and radar_target")
+        labels, valid = inlier_labels(radar_matches[0].detach(), radar_matches[1].detach(), radar_target,
+                                      radar_half_extent_m)
+        terms["radar_inlier"] = inlier_loss(radar_inlier_logits, labels, valid)
+        total = total + radar_inlier_weight * terms["radar_inlier"]
     if camera_photometric_weight > 0:
         if camera is None or camera_flow is None:
             raise ValueError("raci_loss: camera_photometric_weight > 0 needs camera (B, W+1, 3, H, W) "

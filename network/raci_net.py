@@ -22,10 +22,12 @@ import torch
 from torch import nn
 
 from network.camera_encoder import CameraEncoder
-from network.config import FusionMode, MissingCamera, ModelConfig
-from network.fusion import ConcatFusion, SoftFusion, TwoStageAttentionFusion
-from network.heads import CovarianceHead, PoseHead
+from network.config import FusionMode, MissingCamera, ModelConfig, PosePrior
+from network.fusion import N_FLAGS, ConcatFusion, SoftFusion, TwoStageAttentionFusion
+from network.heads import POSE_DIM, CovarianceHead, PoseHead
 from network.imu_encoder import IMU_CHANNELS, ImuEncoder
+from network.inliers import N_QUALITY, InlierClassifier, InlierFit
+from network.prior import gyro_rotation_prior
 from network.radar_encoder import RadarEncoder, RadarEncoding, ScanEncoding
 from network.shapes import check_floating, check_shape
 from network.temporal import TemporalLSTM, TemporalState
@@ -76,6 +78,8 @@ class RaciNetOutput:
         the correspondence loss supervises them); None when the radar is disabled.
     camera_flow ``(B, W, 2, H/8, W/8)``: the camera encoder's flow from image k to k+1 [1/8-res px]
         (the photometric loss supervises it); None when the camera is disabled.
+    prior_pose, radar_inlier_logits, prior_quality: the pose prior the head refined, the inlier
+        classifier's logits and the radar fit's quality (``network.prior``, ``network.inliers``).
     state: temporal LSTM state after the last frame (pass it to the next call).
     flags ``(B, W, 2)``: ``[camera_valid, radar_valid]`` per frame as seen by the fusion.
     cache: encodings of the last scan / image (see :class:`StreamCache`).
@@ -92,6 +96,9 @@ class RaciNetOutput:
     radar_keypoints_m: torch.Tensor | None = None
     radar_pseudo_m: torch.Tensor | None = None
     camera_flow: torch.Tensor | None = None
+    prior_pose: torch.Tensor | None = None  # (B, W, 6) the pose prior (None without one)
+    radar_inlier_logits: torch.Tensor | None = None  # (B, W, N) (pose_prior=imu_radar only)
+    prior_quality: torch.Tensor | None = None  # (B, W, N_QUALITY) (pose_prior=imu_radar only)
 
 
 def _cached(entry, cached_valid: torch.Tensor | None, valid_first: torch.Tensor):
@@ -126,13 +133,36 @@ class RaciNet(nn.Module):
                 torch.zeros(cfg.camera_feature_dim), requires_grad=cfg.missing_camera is MissingCamera.LEARNED
             )
             dims["camera"] = cfg.camera_feature_dim
-        self.fusion = _FUSIONS[FusionMode(cfg.fusion)](dims, cfg.attention_hidden_dim)
+        self.prior = PosePrior(cfg.pose_prior)
+        self.n_quality = N_QUALITY if self.prior is PosePrior.IMU_RADAR else 0
+        if self.prior is not PosePrior.NONE:
+            # R_pose_body of the training data's calibration; a caller passes its own per call.
+            self.register_buffer("R_pose_body", torch.eye(3))
+        if self.prior is PosePrior.IMU_RADAR:
+            half_m = 0.5 * cfg.radar_px * cfg.radar_res_m
+            self.radar_inliers = InlierClassifier(
+                cfg.radar_inlier_hidden_dim, cfg.radar_max_range_m or half_m * 2 ** 0.5)
+        self.fusion = _FUSIONS[FusionMode(cfg.fusion)](dims, cfg.attention_hidden_dim,
+                                                       n_flags=N_FLAGS + self.n_quality)
         self.temporal = TemporalLSTM(self.fusion.out_dim, cfg.temporal_hidden_dim, cfg.temporal_layers)
-        self.pose_head = PoseHead(cfg.temporal_hidden_dim, cfg.pose_head_hidden_dim)
+        prior_dim = POSE_DIM + self.n_quality if self.prior is not PosePrior.NONE else 0
+        self.pose_head = PoseHead(cfg.temporal_hidden_dim + prior_dim, cfg.pose_head_hidden_dim,
+                                  residual=self.prior is not PosePrior.NONE)
         cov_in_dim = self.fusion.mask_dim or self.fusion.out_dim  # concat fusion: no masks -> fused feature
         self.covariance_head = CovarianceHead(
-            cov_in_dim, cfg.covariance_head_hidden_dim, cfg.covariance, cfg.log_var_min, cfg.log_var_max
+            cov_in_dim + self.n_quality, cfg.covariance_head_hidden_dim, cfg.covariance, cfg.log_var_min,
+            cfg.log_var_max,
         )
+
+    def set_pose_frame_rotation(self, R_pose_body: torch.Tensor) -> None:
+        """Store the calibration's ``R_pose_body`` ``(3, 3)`` (used when a call passes none)."""
+        if self.prior is PosePrior.NONE:
+            return
+        R = torch.as_tensor(R_pose_body, dtype=self.R_pose_body.dtype)
+        check_shape("R_pose_body", R, (3, 3), "(3, 3)")
+        if not torch.allclose(R @ R.T, torch.eye(3, dtype=R.dtype), atol=1e-5) or torch.det(R) < 0:
+            raise ValueError(f"R_pose_body: expected a rotation matrix, got {R.tolist()}")
+        self.R_pose_body.copy_(R)
 
     # ------------------------------------------------------------------ inputs
     def _window(
@@ -218,18 +248,61 @@ class RaciNet(nn.Module):
         radar_valid: torch.Tensor | None = None,
         state: TemporalState | None = None,
         cache: StreamCache | None = None,
+        frame_dt_s: torch.Tensor | None = None,
+        R_pose_body: torch.Tensor | None = None,
     ) -> RaciNetOutput:
         """A window of W frames; ``state`` carries the temporal LSTM across consecutive windows,
-        ``cache`` (the previous output's) the encodings of a shared first scan and image."""
+        ``cache`` (the previous output's) the encodings of a shared first scan and image.
+
+        With a pose prior (``model.pose_prior``) the gyro integration needs ``frame_dt_s``
+        ``(B, W)`` [s] (``network.prior.frame_dt_from_stamps``) and uses ``R_pose_body``
+        ``(3, 3)`` or ``(B, 3, 3)`` (default: the stored buffer)."""
         # encoders (each scan / image once)
         frames = self.encode_frames(radar, camera, imu, camera_valid, radar_valid, cache)
+        return self.predict(frames, imu, frame_dt_s, R_pose_body, state)
+
+    def _pose_prior(self, frames: FrameFeatures, imu: torch.Tensor | None, frame_dt_s: torch.Tensor | None,
+                    R_pose_body: torch.Tensor | None) -> tuple[torch.Tensor | None, InlierFit | None]:
+        """The prior pose ``(B, W, 6)`` (None without a prior) and the radar inlier fit."""
+        if self.prior is PosePrior.NONE:
+            return None, None
+        if frame_dt_s is None or imu is None:
+            raise ValueError(f"pose_prior={self.prior.value}: forward needs imu and frame_dt_s (B, W) [s]")
+        check_shape("frame_dt_s", frame_dt_s, tuple(imu.shape[:2]), "(B, W)")
+        rpy = gyro_rotation_prior(imu, frame_dt_s.to(imu.dtype),
+                                  self.R_pose_body if R_pose_body is None else R_pose_body.to(imu.device))
+        t_mean = self.pose_head.pose_mean[:3].expand(*rpy.shape[:-1], 3)
+        if self.prior is PosePrior.IMU:
+            return torch.cat([t_mean, rpy], dim=-1), None
+        radar = frames.radar
+        fit = self.radar_inliers(radar.keypoints_m, radar.pseudo_m, radar.evidence, rpy[..., 2],
+                                 radar.pose_aux[..., 2])
+        radar_ok = frames.flags[..., 1:2] > 0.5
+        t_radar = torch.cat([fit.translation, t_mean[..., 2:]], dim=-1)
+        fit.quality = torch.where(radar_ok, fit.quality, torch.zeros_like(fit.quality))
+        return torch.cat([torch.where(radar_ok, t_radar, t_mean), rpy], dim=-1), fit
+
+    def predict(self, frames: FrameFeatures, imu: torch.Tensor | None = None,
+                frame_dt_s: torch.Tensor | None = None, R_pose_body: torch.Tensor | None = None,
+                state: TemporalState | None = None) -> RaciNetOutput:
+        """Fusion, temporal model and heads on encoder outputs (:meth:`encode_frames`; staged
+        training runs them on cached, frozen encodings)."""
+        prior, fit = self._pose_prior(frames, imu, frame_dt_s, R_pose_body)
+        flags = frames.flags if fit is None else torch.cat([frames.flags, fit.quality], dim=-1)
         # fusion: z = [z¯_I; z¯_M; z¯_V]
-        fused, masks = self.fusion(frames.features, frames.flags)
+        fused, masks = self.fusion(frames.features, flags)
         # temporal model over consecutive frames
         hidden, state = self.temporal(fused, state)
-        # heads: pose [t, r]; covariance from the attention masks
-        pose = self.pose_head(hidden)
+        # heads: pose [t, r] (a residual on the prior); covariance from the attention masks
+        if prior is None:
+            pose = self.pose_head(hidden)
+        else:
+            head = self.pose_head
+            extra = [(prior - head.pose_mean) / head.pose_std] + ([fit.quality] if fit is not None else [])
+            pose = head(torch.cat([hidden] + extra, dim=-1), prior)
         cov_input = torch.cat(list(masks.values()), dim=-1) if masks else fused
+        if fit is not None:
+            cov_input = torch.cat([cov_input, fit.quality], dim=-1)
         log_var, cov = self.covariance_head(cov_input)
         radar = frames.radar
         return RaciNetOutput(
@@ -239,6 +312,9 @@ class RaciNet(nn.Module):
             radar_keypoints_m=radar.keypoints_m if radar is not None else None,
             radar_pseudo_m=radar.pseudo_m if radar is not None else None,
             camera_flow=frames.camera_flow,
+            prior_pose=prior,
+            radar_inlier_logits=fit.logits if fit is not None else None,
+            prior_quality=fit.quality if fit is not None else None,
         )
 
     def step(
@@ -250,9 +326,12 @@ class RaciNet(nn.Module):
         radar_valid: torch.Tensor | None = None,
         state: TemporalState | None = None,
         cache: StreamCache | None = None,
+        frame_dt_s: torch.Tensor | None = None,
+        R_pose_body: torch.Tensor | None = None,
     ) -> RaciNetOutput:
         """One streaming frame: radar_pair ``(B, 2, 1, P, P)``, camera_pair ``(B, 2, 3, H, W)``,
-        imu ``(B, S, 6)``, valid flags ``(B, 2)``. Returns a :class:`RaciNetOutput` with ``W = 1``
+        imu ``(B, S, 6)``, valid flags ``(B, 2)``, frame_dt_s ``(B,)`` [s] (needed with a pose
+        prior). Returns a :class:`RaciNetOutput` with ``W = 1``
         (index ``[:, 0]``) and the state and cache to pass to the next call (the cache only when
         the next frame's first scan and image are this frame's second ones)."""
         cfg = self.cfg
@@ -263,7 +342,10 @@ class RaciNet(nn.Module):
         if imu is not None and cfg.use_imu:
             check_shape("imu", imu, (None, cfg.imu_samples, IMU_CHANNELS), "(B, S, 6)")
             imu = imu[:, None]
-        return self.forward(radar_pair, camera_pair, imu, camera_valid, radar_valid, state, cache)
+        if frame_dt_s is not None:
+            frame_dt_s = frame_dt_s.reshape(-1, 1)
+        return self.forward(radar_pair, camera_pair, imu, camera_valid, radar_valid, state, cache,
+                            frame_dt_s=frame_dt_s, R_pose_body=R_pose_body)
 
     def encoder_parameters(self) -> dict[str, int]:
         """Number of parameters per block (for the benchmark and logs)."""
@@ -273,6 +355,7 @@ class RaciNet(nn.Module):
             "imu_encoder": getattr(self, "imu_encoder", None),
             "fusion": self.fusion, "temporal": self.temporal,
             "pose_head": self.pose_head, "covariance_head": self.covariance_head,
+            "radar_inliers": getattr(self, "radar_inliers", None),
         }
         counts = {n: sum(p.numel() for p in b.parameters()) for n, b in blocks.items() if b is not None}
         counts["total"] = sum(p.numel() for p in self.parameters())

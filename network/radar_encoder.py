@@ -133,6 +133,27 @@ class RadarEncoding:
     pseudo_m: torch.Tensor  # (B, W, N, 2) the matches in the radar frame [m]
     match_weights: torch.Tensor  # (B, W, N)
     last_scan: ScanEncoding  # encoding of scan W (batch B), to pass as ``first`` of the next window
+    evidence: MatchEvidence | None = None  # per-match inputs of the inlier classifier
+
+
+@dataclass
+class MatchEvidence:
+    """What each match of a frame says about itself (``network.inliers`` classifies from it).
+
+    All ``(B, W, N)``: keypoint score, pseudo-point score, descriptor similarity in [0, 1], the
+    softmax spread around the pseudo-point (``sqrt`` of its variance) [m], the logsumexp of the
+    match logits, and the range mask (1 where the keypoint lies within ``radar_max_range_m``).
+    """
+
+    kp_score: torch.Tensor
+    pseudo_score: torch.Tensor
+    similarity: torch.Tensor
+    spread_m: torch.Tensor
+    lse: torch.Tensor
+    in_range: torch.Tensor
+
+    def fields(self) -> tuple[torch.Tensor, ...]:
+        return (self.kp_score, self.pseudo_score, self.similarity, self.spread_m, self.lse, self.in_range)
 
 
 class RadarEncoder(nn.Module):
@@ -193,9 +214,11 @@ class RadarEncoder(nn.Module):
         # 3. keypoints of scan k matched into scan k+1
         kp_uv, kp_score = src(kp_uv), src(kp_score)
         desc_kp = F.normalize(sample_at(src(desc), kp_uv, side), dim=-1)
-        pseudo_uv = softmax_match(
-            desc_kp, tgt(desc), cfg.radar_match_stride, cfg.radar_match_temperature, cfg.radar_match_chunk
+        match = softmax_match(
+            desc_kp, tgt(desc), cfg.radar_match_stride, cfg.radar_match_temperature, cfg.radar_match_chunk,
+            with_stats=True,
         )
+        pseudo_uv = match[..., :2]
         desc_pseudo = F.normalize(sample_at(tgt(desc), pseudo_uv, side), dim=-1)
 
         # 4. match weights from scores and descriptor similarity
@@ -206,6 +229,11 @@ class RadarEncoder(nn.Module):
         # 5. weighted SVD: p_k = R p_k1 + t  (T_k_k1, radar frame)
         kp_m = pixel_to_metres(kp_uv, side, cfg.radar_res_m)
         pseudo_m = pixel_to_metres(pseudo_uv, side, cfg.radar_res_m)
+        if cfg.radar_max_range_m > 0:  # no returns beyond the sensor's range: no keypoints there
+            in_range = (kp_m.norm(dim=-1) <= cfg.radar_max_range_m).to(weights.dtype)
+            weights = weights * in_range
+        else:
+            in_range = torch.ones_like(weights)
         pose_aux = weighted_kabsch_2d(pseudo_m, kp_m, weights)
 
         # 6. post-processor rows [Δdesc, Δx, Δy, Δθ] -> flatten -> FC
@@ -225,4 +253,7 @@ class RadarEncoder(nn.Module):
             pseudo_m=pseudo_m.reshape(batch, n_frames, n_kp, 2),
             match_weights=weights.reshape(batch, n_frames, n_kp),
             last_scan=ScanEncoding(*(last(x) for x in enc.fields())),
+            evidence=MatchEvidence(*(x.reshape(batch, n_frames, n_kp) for x in (
+                kp_score, pseudo_score, similarity, (match[..., 2] + 1e-6).sqrt() * cfg.radar_res_m,
+                match[..., 3], in_range))),
         )

@@ -9,6 +9,7 @@ An item covers W frames = W + 1 radar stamps ``k .. k + W``::
     imu          (W, n, 6) float32              [acc_b(3), omega_b(3)], body frame
     target       (W, 6) float32                 [x, y, z, roll, pitch, yaw] of T_k_k1
     t_us         (W+1,) int64                   radar stamps
+    R_pose_body  (3, 3) float32                 rotation of the IMU (body) frame in the pose frame
     sequence     str, index int                 where the window starts
 
 The image of radar stamp ``k`` is the camera image closest to it, so frame (k, k+1) uses images
@@ -27,7 +28,7 @@ import torch
 from torch.utils.data import Dataset
 
 from hybrid.data.camera import read_camera_png
-from hybrid.data.config import DataConfig
+from hybrid.data.config import DataConfig, PoseFrame
 from hybrid.data.frames import EstimationFrame, build_frames
 from hybrid.data.radar import decode_radar_png, polar_to_cartesian
 from hybrid.data.sequence import BoreasSequence
@@ -47,6 +48,14 @@ def window_starts(frames: Sequence[EstimationFrame], window: int, stride: int) -
         elif frames[i].imu_gap:  # first frame of a run lies in an IMU gap: never train on it
             run_start = i + 1
     return starts
+
+
+def pose_body_rotation(seq: BoreasSequence, cfg: DataConfig) -> np.ndarray:
+    """``R_pose_body`` (3, 3) float32: the body (IMU) frame's rotation in the targets' pose frame
+    (the radar's, ``R_radar_applanix``, or the body itself); the network's gyro prior needs it."""
+    if cfg.pose_frame is PoseFrame.APPLANIX:
+        return np.eye(3, dtype=np.float32)
+    return np.ascontiguousarray(seq.calib.T_applanix_radar[:3, :3].T, dtype=np.float32)
 
 
 class FrameWindowDataset(Dataset):
@@ -125,6 +134,7 @@ class FrameWindowDataset(Dataset):
             "imu": torch.from_numpy(np.stack([f.imu_resampled for f in frames]).astype(np.float32)),
             "target": torch.from_numpy(np.stack([f.target for f in frames]).astype(np.float32)),
             "t_us": torch.tensor(t_us, dtype=torch.int64),
+            "R_pose_body": torch.from_numpy(pose_body_rotation(seq, self.cfg)),
             "sequence": seq.name,
             "index": int(frames[0].index),
         }

@@ -21,6 +21,7 @@ from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import DataError
 from hybrid.geometry import compose_relative, vec_to_pose
 from hybrid.trajectory import Trajectory
+from network.prior import frame_dt_from_stamps
 
 
 @dataclass(frozen=True)
@@ -90,7 +91,8 @@ def predict_sequence(model: torch.nn.Module, sequence: BoreasSequence | str,
         batch = _to_device(ds.load_window(0, start, n), device)
         out = model(batch["radar"], batch["camera"], batch["imu"],
                     camera_valid=batch["camera_valid"], radar_valid=batch["radar_valid"],
-                    state=state, cache=cache)
+                    state=state, cache=cache, frame_dt_s=frame_dt_from_stamps(batch["t_us"]),
+                    R_pose_body=batch["R_pose_body"])
         state, cache = out.state, out.cache  # the next chunk starts at this chunk's last scan
         poses.append(out.pose[0].double().cpu().numpy())
         covs.append(out.cov[0].double().cpu().numpy())

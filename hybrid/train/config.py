@@ -6,7 +6,8 @@ from dataclasses import dataclass
 
 # The top-level modules of network.RaciNet that staged training can copy from a checkpoint.
 MODEL_MODULES = ("radar_encoder", "camera_encoder", "imu_encoder", "fusion", "temporal", "pose_head",
-                 "covariance_head")
+                 "covariance_head", "radar_inliers")
+STAGES = ("full", "heads")
 
 
 def split_init_entry(entry: str) -> tuple[str, tuple[str, ...] | None]:
@@ -46,6 +47,14 @@ class TrainConfig:
     aux_camera_photometric_weight: weight of the self-supervised photometric loss of the camera
         encoder's flow (``network.photometric``: image k+1 warped back by the flow against image
         k, plus edge-aware smoothness; not in the paper, 0 disables it).
+    aux_radar_inlier_weight: weight of the radar inlier classification loss
+        (``network.inliers.inlier_loss``, each match against the true motion's label); used only
+        by a model with ``pose_prior=imu_radar`` and ``data.pose_frame=radar``.
+    stage: ``full`` trains the whole network end to end; ``heads`` runs the (frozen) encoders
+        once over the data and trains the fusion, temporal model, heads and radar inlier
+        classifier on the cached encodings (``hybrid/train/heads_stage.py``), ~1000x cheaper per
+        window. Start it from trained encoders with ``init_from``.
+    lr_warmup_steps: Adam steps of linear learning-rate warm-up (0 = none).
     max_windows_per_epoch: cap on training windows per epoch (0 = all), for CPU budgets.
     device: ``auto`` (CUDA when present), ``cpu`` or ``cuda[:N]``.
     init_from: checkpoints whose ``init_modules`` weights start this run (empty = random init);
@@ -69,6 +78,9 @@ class TrainConfig:
     aux_radar_weight: float = 0.1
     aux_radar_match_weight: float = 0.0
     aux_camera_photometric_weight: float = 0.0
+    aux_radar_inlier_weight: float = 1.0
+    stage: str = "full"
+    lr_warmup_steps: int = 0
     weight_decay: float = 0.0
     grad_clip_norm: float = 10.0
     max_windows_per_epoch: int = 0
@@ -95,10 +107,13 @@ class TrainConfig:
                              f"expected some of {list(MODEL_MODULES)}")
         for entry in self.init_from:
             split_init_entry(entry)  # raises on an unknown module
-        for name in ("aux_radar_weight", "aux_radar_match_weight", "aux_camera_photometric_weight"):
+        if self.stage not in STAGES:
+            raise ValueError(f"train.stage: {self.stage!r} is not one of {list(STAGES)}")
+        for name in ("aux_radar_weight", "aux_radar_match_weight", "aux_camera_photometric_weight",
+                     "aux_radar_inlier_weight"):
             if getattr(self, name) < 0:
                 raise ValueError(f"train.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("nll_warmup_epochs", "max_windows_per_epoch", "num_workers", "threads",
-                     "val_max_sequences"):
+                     "val_max_sequences", "lr_warmup_steps"):
             if getattr(self, name) < 0:
                 raise ValueError(f"train.{name} must be >= 0, got {getattr(self, name)}")

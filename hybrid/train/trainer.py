@@ -26,16 +26,18 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, Subset
 
 from hybrid.config import Config, config_to_dict
-from hybrid.data.dataset import FrameWindowDataset, collate
+from hybrid.data.dataset import FrameWindowDataset, collate, pose_body_rotation
 from hybrid.data.fileio import write_text_atomic
 from hybrid.data.sequence import BoreasSequence, find_sequences
-from hybrid.errors import CheckpointError, DataError
+from hybrid.errors import CheckpointError, ConfigError, DataError
 from hybrid.metrics import kitti_metrics
 from hybrid.pipeline.inference import compose_open_loop, ground_truth_trajectory, predict_sequence
 from hybrid.train.checkpoint import load_checkpoint, load_model_state, save_checkpoint
 from hybrid.train.config import split_init_entry
 from hybrid.train.distributed import DistContext, pick_device
+from hybrid.train.heads_stage import encode_sequence, encode_windows, lr_factor, train_heads
 from network.losses import format_loss_weights, loss_weights, raci_loss
+from network.prior import frame_dt_from_stamps
 from network.raci_net import RaciNet
 
 log = logging.getLogger(__name__)
@@ -207,6 +209,11 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
     if cfg.model.use_imu:
         model.imu_encoder.fit_normalisation(torch.from_numpy(imu_samples).float())
     set_output_normalisation(model, targets)
+    if cfg.model.pose_prior.value != "none":
+        if cfg.model.pose_prior.value == "imu_radar" and cfg.data.pose_frame.value != "radar":
+            raise ConfigError("model.pose_prior=imu_radar: the radar fit's translation is in the radar "
+                              "frame; it needs data.pose_frame=radar")
+        model.set_pose_frame_rotation(torch.from_numpy(pose_body_rotation(ds.sequences[0], cfg.data)))
     if tc.init_from and not resume:
         source: dict[str, str] = {}
         for entry in tc.init_from:
@@ -227,6 +234,8 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
         if ctx.is_main:
             log.info("initialised %s", ", ".join(f"{m} from {p}" for m, p in source.items()))
     model.to(device)
+    if tc.stage == "heads":
+        return _train_heads_stage(model, cfg, ds, val_paths, out_dir, weights, ctx)
     optimizer = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     start_epoch, history, best_score = 0, [], math.inf
     last_path, best_path = out_dir / LAST, out_dir / BEST
@@ -262,7 +271,10 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
     if tc.aux_camera_photometric_weight > 0 and not cfg.model.use_camera and ctx.is_main:
         log.warning("train.aux_camera_photometric_weight is ignored: it needs model.use_camera")
     half_extent_m = 0.5 * cfg.model.radar_px * cfg.model.radar_res_m
+    inlier_weight = tc.aux_radar_inlier_weight if radar_aux else 0.0
     w_dev = weights.to(device)
+    global_step = start_epoch * math.ceil(
+        (min(len(ds), tc.max_windows_per_epoch or len(ds)) // ctx.world_size) / tc.batch_size)
 
     for epoch in range(start_epoch, tc.epochs):
         use_nll = epoch >= tc.nll_warmup_epochs
@@ -285,7 +297,8 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
         for step, batch in enumerate(loader):
             b = {k: (v.to(device) if isinstance(v, torch.Tensor) else v) for k, v in batch.items()}
             out = net(b["radar"], b["camera"], b["imu"], camera_valid=b["camera_valid"],
-                      radar_valid=b["radar_valid"])
+                      radar_valid=b["radar_valid"], frame_dt_s=frame_dt_from_stamps(b["t_us"]),
+                      R_pose_body=b["R_pose_body"])
             terms = raci_loss(out.pose, b["target"], w_dev, use_nll, log_var=out.log_var,
                               cov=out.cov, covariance=cfg.model.covariance,
                               radar_pose_aux=out.radar_pose_aux,
@@ -296,7 +309,12 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
                               radar_half_extent_m=half_extent_m, radar_match_weight=match_weight,
                               camera=b["camera"], camera_flow=out.camera_flow,
                               camera_frame_valid=out.flags[..., 0] > 0.5,
-                              camera_photometric_weight=photo_weight)
+                              camera_photometric_weight=photo_weight,
+                              radar_inlier_logits=out.radar_inlier_logits,
+                              radar_inlier_weight=inlier_weight if out.radar_inlier_logits is not None else 0.0)
+            for group in optimizer.param_groups:  # linear warm-up
+                group["lr"] = tc.lr * lr_factor(global_step, tc.lr_warmup_steps)
+            global_step += 1
             optimizer.zero_grad(set_to_none=True)
             terms["total"].backward()
             if tc.grad_clip_norm > 0:
@@ -349,3 +367,29 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
     return TrainResult(out_dir=out_dir, last=last_path,
                        best=best_path if best_path.exists() else None, history=history,
                        loss_weights=weights.numpy())
+
+
+def _train_heads_stage(model: RaciNet, cfg: Config, ds: FrameWindowDataset, val_paths: list[Path],
+                       out_dir: Path, weights: torch.Tensor, ctx: DistContext) -> TrainResult:
+    """``train.stage=heads`` (``hybrid/train/heads_stage.py``): single process, CPU tensors."""
+    if ctx.enabled:
+        raise ConfigError("train.stage=heads runs in one process; start it without torchrun")
+    model.cpu()
+    t0 = time.perf_counter()
+    train_enc = encode_windows(model, ds)
+    val_enc = [encode_sequence(model, p, cfg) for p in val_paths]
+    log.info("encoded %d training windows and %d validation drives in %.0f s", len(train_enc), len(val_enc),
+             time.perf_counter() - t0)
+    last_path, best_path = out_dir / LAST, out_dir / BEST
+
+    def save(epoch: int, metrics: dict[str, Any], is_best: bool) -> None:
+        save_checkpoint(last_path, config=cfg, model_state=model.state_dict(), epoch=epoch,
+                        loss_weights=weights, metrics=metrics)
+        if is_best:
+            save_checkpoint(best_path, config=cfg, model_state=model.state_dict(), epoch=epoch,
+                            loss_weights=weights, metrics=metrics)
+        _write_json_atomic(out_dir / HISTORY, metrics["history"])
+
+    history = train_heads(model, cfg, train_enc, val_enc, weights, save)
+    return TrainResult(out_dir=out_dir, last=last_path, best=best_path if best_path.exists() else None,
+                       history=history, loss_weights=weights.numpy())

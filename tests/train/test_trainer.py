@@ -265,3 +265,53 @@ def test_training_with_the_camera_photometric_loss(tmp_path, tiny_dataset):
 
     with pytest.raises(ConfigError, match="train.aux_camera_photometric_weight must be >= 0, got -1"):
         tiny_config(train={"aux_camera_photometric_weight": -1})
+
+
+def test_training_with_the_imu_radar_prior_and_the_inlier_loss(tmp_path, tiny_dataset):
+    """model.pose_prior=imu_radar: the trainer stores the calibration's R_pose_body, trains the
+    inlier classifier with its loss, and the checkpoint predicts through the prior."""
+    import numpy as np
+
+    from hybrid.data.sequence import BoreasSequence, find_sequences
+
+    cfg = tiny_config(model={"pose_prior": "imu_radar", "radar_max_range_m": 30.0},
+                      train={"epochs": 1, "lr_warmup_steps": 3})
+    result = train(cfg, tiny_dataset, tmp_path / "prior")
+    assert result.history[0]["loss"]["radar_inlier"] > 0
+    ckpt = load_checkpoint(result.last)
+    seq = BoreasSequence(find_sequences(tiny_dataset / "train")[0], cfg.data)
+    np.testing.assert_allclose(ckpt.model_state["R_pose_body"].numpy(),
+                               seq.calib.T_applanix_radar[:3, :3].T, atol=1e-6)
+    from hybrid.errors import ConfigError
+
+    bad = tiny_config(model={"pose_prior": "imu_radar"}, data={"pose_frame": "applanix"}, train={"epochs": 1})
+    with pytest.raises(ConfigError, match="needs data.pose_frame=radar"):
+        train(bad, tiny_dataset, tmp_path / "bad")
+    with pytest.raises(ConfigError, match="train.stage"):
+        tiny_config(train={"stage": "encoders"})
+
+
+def test_heads_stage_trains_only_the_blocks_after_the_encoders(tmp_path, tiny_dataset):
+    """train.stage=heads: encoders frozen (their weights equal the init checkpoint's), the other
+    blocks change, validation runs on the cached drive like the full trainer's."""
+    full = train(tiny_config(train={"epochs": 1}), tiny_dataset, tmp_path / "full")
+    cfg = tiny_config(model={"pose_prior": "imu"},
+                      train={"epochs": 2, "stage": "heads", "lr": 1e-2, "max_windows_per_epoch": 0,
+                             "init_from": [str(full.last)],
+                             "init_modules": ["radar_encoder", "camera_encoder", "imu_encoder"]})
+    result = train(cfg, tiny_dataset, tmp_path / "heads")
+    assert len(result.history) == 2 and result.history[0]["val"]["frame_t_rmse_m"] > 0
+    before = load_checkpoint(full.last).model_state
+    after = load_checkpoint(result.last).model_state
+    for key in before:
+        if key.startswith(("radar_encoder.", "camera_encoder.", "imu_encoder.")):
+            torch.testing.assert_close(after[key], before[key], atol=0, rtol=0)
+    assert not torch.equal(after["temporal.lstm.weight_ih_l0"], before["temporal.lstm.weight_ih_l0"])
+    # the cached validation equals the ordinary one on the written checkpoint
+    from hybrid.train.trainer import validate
+    from hybrid.data.sequence import find_sequences
+
+    model = RaciNet(cfg.model)
+    load_model_state(model, load_checkpoint(result.last), result.last)
+    val = validate(model, cfg, find_sequences(tiny_dataset / "val"), torch.device("cpu"))
+    assert val["frame_t_rmse_m"] == pytest.approx(result.history[-1]["val"]["frame_t_rmse_m"], rel=1e-4)

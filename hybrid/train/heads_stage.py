@@ -1,0 +1,258 @@
+"""Staged training, the cheap stage (``train.stage=heads``): fusion, temporal model, heads and
+the radar inlier classifier on cached, frozen encoder outputs.
+
+The encoders cost > 99 % of a RaCI-Net forward pass on a CPU (``docs/BENCHMARKS.md``); the
+blocks after them ~3 ms per 16 frames. This stage runs the (frozen) encoders once over the
+training windows and the validation drives, keeps their outputs in memory
+(:class:`EncodedWindows`: ~50 kB per window of 4 frames), then trains the remaining blocks for
+many epochs on those tensors, validating each epoch on the cached validation drives with the
+same open-loop KITTI metric as the full trainer. The checkpoint holds the whole model (the
+frozen encoders included), so ``hybrid evaluate`` / ``run-sequence`` use it as any other.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from hybrid.config import Config
+from hybrid.data.dataset import FrameWindowDataset, collate
+from hybrid.data.sequence import BoreasSequence
+from hybrid.metrics import kitti_metrics
+from hybrid.pipeline.inference import _runs, compose_open_loop, ground_truth_trajectory
+from network.losses import raci_loss
+from network.prior import frame_dt_from_stamps
+from network.radar_encoder import MatchEvidence, RadarEncoding
+from network.raci_net import FrameFeatures, RaciNet, StreamCache
+
+log = logging.getLogger(__name__)
+
+ENCODERS = ("radar_encoder", "camera_encoder", "imu_encoder")
+
+
+@dataclass
+class EncodedWindows:
+    """Encoder outputs of windows, stacked on a leading window axis (what ``predict`` needs)."""
+
+    features: dict[str, torch.Tensor]  # (M, W, D_m)
+    flags: torch.Tensor  # (M, W, 2)
+    imu: torch.Tensor  # (M, W, S, 6)
+    frame_dt_s: torch.Tensor  # (M, W)
+    R_pose_body: torch.Tensor  # (M, 3, 3)
+    target: torch.Tensor  # (M, W, 6)
+    radar: dict[str, torch.Tensor]  # keypoints_m, pseudo_m, pose_aux, evidence fields (M, W, ...)
+
+    def __len__(self) -> int:
+        return int(self.target.shape[0])
+
+    def take(self, idx: torch.Tensor | slice) -> EncodedWindows:
+        return EncodedWindows(
+            features={k: v[idx] for k, v in self.features.items()}, flags=self.flags[idx], imu=self.imu[idx],
+            frame_dt_s=self.frame_dt_s[idx], R_pose_body=self.R_pose_body[idx], target=self.target[idx],
+            radar={k: v[idx] for k, v in self.radar.items()},
+        )
+
+    def frame_features(self) -> FrameFeatures:
+        radar = None
+        if self.radar:
+            r = self.radar
+            evidence = MatchEvidence(*(r[f.name] for f in fields(MatchEvidence)))
+            empty = torch.zeros(0)
+            radar = RadarEncoding(feature=self.features["radar"], pose_aux=r["pose_aux"], keypoints_uv=empty,
+                                  pseudo_uv=empty, keypoints_m=r["keypoints_m"], pseudo_m=r["pseudo_m"],
+                                  match_weights=r["match_weights"], last_scan=None, evidence=evidence)
+        return FrameFeatures(features=self.features, flags=self.flags, radar=radar, camera_flow=None,
+                             cache=StreamCache(None, None, None, None))
+
+    @staticmethod
+    def concat(parts: list[EncodedWindows]) -> EncodedWindows:
+        first = parts[0]
+        return EncodedWindows(
+            features={k: torch.cat([p.features[k] for p in parts]) for k in first.features},
+            flags=torch.cat([p.flags for p in parts]), imu=torch.cat([p.imu for p in parts]),
+            frame_dt_s=torch.cat([p.frame_dt_s for p in parts]),
+            R_pose_body=torch.cat([p.R_pose_body for p in parts]),
+            target=torch.cat([p.target for p in parts]),
+            radar={k: torch.cat([p.radar[k] for p in parts]) for k in first.radar},
+        )
+
+
+@torch.no_grad()
+def encode_batch(model: RaciNet, batch: dict[str, Any], cache: StreamCache | None = None
+                 ) -> tuple[EncodedWindows, StreamCache]:
+    """Run the encoders on one collated batch."""
+    frames = model.encode_frames(batch["radar"], batch["camera"], batch["imu"], batch["camera_valid"],
+                                 batch["radar_valid"], cache)
+    radar: dict[str, torch.Tensor] = {}
+    if frames.radar is not None:
+        r = frames.radar
+        radar = {"keypoints_m": r.keypoints_m, "pseudo_m": r.pseudo_m, "pose_aux": r.pose_aux,
+                 "match_weights": r.match_weights}
+        radar.update({f.name: getattr(r.evidence, f.name) for f in fields(MatchEvidence)})
+    enc = EncodedWindows(features=dict(frames.features), flags=frames.flags, imu=batch["imu"],
+                         frame_dt_s=frame_dt_from_stamps(batch["t_us"]), R_pose_body=batch["R_pose_body"],
+                         target=batch["target"], radar=radar)
+    return enc, frames.cache
+
+
+def encode_windows(model: RaciNet, ds: FrameWindowDataset, batch_size: int = 4) -> EncodedWindows:
+    """Encoder outputs of every window of ``ds``."""
+    model.eval()
+    parts = []
+    t0 = time.perf_counter()
+    for start in range(0, len(ds), batch_size):
+        items = [ds[i] for i in range(start, min(start + batch_size, len(ds)))]
+        parts.append(encode_batch(model, collate(items))[0])
+        if (start // batch_size) % 25 == 0:
+            log.info("encoded %d/%d windows (%.2f windows/s)", start + len(items), len(ds),
+                     (start + len(items)) / (time.perf_counter() - t0))
+    return EncodedWindows.concat(parts)
+
+
+@dataclass
+class EncodedSequence:
+    """A validation drive encoded in the order ``predict_sequence`` runs it."""
+
+    path: Path
+    chunks: list[tuple[EncodedWindows, bool]]  # (chunk of one window of n frames, starts a run)
+    frames: list
+
+
+def encode_sequence(model: RaciNet, path: Path, cfg: Config) -> EncodedSequence:
+    """Encoder outputs of a whole drive, in chunks of ``train.val_chunk`` frames (as
+    :func:`hybrid.pipeline.inference.predict_sequence` runs it, sharing the first scan's
+    encoding across chunks)."""
+    model.eval()
+    ds = FrameWindowDataset([path], cfg.data, window=1, stride=1)
+    frames = ds.frames[0]
+    runs = _runs(frames)
+    run_starts = {a for a, _ in runs}
+    chunk = cfg.train.val_chunk
+    out, cache = [], None
+    for a, e in runs:
+        for s in range(a, e, chunk):
+            if s in run_starts:
+                cache = None
+            batch = {k: (v[None] if isinstance(v, torch.Tensor) else v)
+                     for k, v in ds.load_window(0, s, min(chunk, e - s)).items()}
+            enc, cache = encode_batch(model, batch, cache)
+            out.append((enc, s in run_starts))
+    return EncodedSequence(path=path, chunks=out, frames=frames)
+
+
+def _predict(model: RaciNet, enc: EncodedWindows, state=None):
+    return model.predict(enc.frame_features(), enc.imu, enc.frame_dt_s, enc.R_pose_body, state)
+
+
+@torch.no_grad()
+def validate_encoded(model: RaciNet, cfg: Config, sequences: list[EncodedSequence]) -> dict[str, Any]:
+    """The full trainer's validation numbers (``trainer.validate``) from cached encodings."""
+    model.eval()
+    per_seq = []
+    for seq in sequences:
+        poses, state = [], None
+        for enc, new_run in seq.chunks:
+            if new_run:
+                state = None
+            out = _predict(model, enc, state)
+            state = out.state
+            poses.append(out.pose[0].double().numpy())
+        pose = np.concatenate(poses)
+        traj = compose_open_loop(seq.frames, pose)
+        gt = ground_truth_trajectory(BoreasSequence(seq.path, cfg.data), traj.t_us, cfg.data.pose_frame.value)
+        targets = np.stack([f.target for f in seq.frames])
+        entry = {"sequence": seq.path.name,
+                 "frame_t_rmse_m": float(np.sqrt(np.mean(np.sum((pose[:, :3] - targets[:, :3]) ** 2, 1)))),
+                 "frame_r_rmse_deg": float(np.degrees(np.sqrt(np.mean(np.sum((pose[:, 3:] - targets[:, 3:]) ** 2, 1)))))}
+        if gt.path_length_m() > 100.0:
+            res = kitti_metrics(gt, traj, dim=3)
+            entry.update(t_err_pct=res.t_err_pct, r_err_deg_per_100m=res.r_err_deg_per_100m)
+        per_seq.append(entry)
+    out: dict[str, Any] = {"sequences": per_seq}
+    for key in ("frame_t_rmse_m", "frame_r_rmse_deg", "t_err_pct", "r_err_deg_per_100m"):
+        vals = [e[key] for e in per_seq if key in e]
+        if vals:
+            out[key] = float(np.mean(vals))
+    return out
+
+
+def lr_factor(step: int, warmup_steps: int) -> float:
+    """Linear warm-up of the learning rate over ``warmup_steps`` Adam steps, then constant."""
+    return 1.0 if warmup_steps <= 0 else min(1.0, (step + 1) / warmup_steps)
+
+
+def train_heads(model: RaciNet, cfg: Config, train: EncodedWindows, val: list[EncodedSequence],
+                weights: torch.Tensor, save, log_every: int = 50) -> list[dict[str, Any]]:
+    """Train every block but the encoders on cached encodings; ``save(epoch, metrics, is_best)``
+    writes the checkpoints. Returns the per-epoch history."""
+    tc = cfg.train
+    for name in ENCODERS:
+        module = getattr(model, name, None)
+        if module is not None:
+            module.requires_grad_(False)
+    for name in ("missing_radar", "missing_camera"):
+        if hasattr(model, name):
+            getattr(model, name).requires_grad_(False)
+    params = [p for p in model.parameters() if p.requires_grad]
+    optimizer = torch.optim.Adam(params, lr=tc.lr, weight_decay=tc.weight_decay)
+    half_extent_m = 0.5 * cfg.model.radar_px * cfg.model.radar_res_m
+    radar_plane = cfg.data.pose_frame.value == "radar"
+    inlier_weight = tc.aux_radar_inlier_weight if (radar_plane and hasattr(model, "radar_inliers")) else 0.0
+    history: list[dict[str, Any]] = []
+    best = math.inf
+    step = 0
+    for epoch in range(tc.epochs):
+        use_nll = epoch >= tc.nll_warmup_epochs
+        gen = torch.Generator().manual_seed(tc.seed * 100_003 + epoch)
+        order = torch.randperm(len(train), generator=gen)
+        if tc.max_windows_per_epoch:
+            order = order[: tc.max_windows_per_epoch]
+        model.train()
+        t0, sums, n = time.perf_counter(), {}, 0
+        for start in range(0, len(order), tc.batch_size):
+            enc = train.take(order[start:start + tc.batch_size])
+            out = _predict(model, enc)
+            radar_target = enc.target[..., [0, 1, 5]] if radar_plane else None
+            terms = raci_loss(out.pose, enc.target, weights, use_nll, log_var=out.log_var, cov=out.cov,
+                              covariance=cfg.model.covariance, nll_weight=tc.nll_weight,
+                              nll_detach_pose=tc.nll_detach_pose,
+                              radar_matches=(out.radar_keypoints_m, out.radar_pseudo_m)
+                              if out.radar_keypoints_m is not None else None,
+                              radar_target=radar_target, radar_half_extent_m=half_extent_m,
+                              radar_inlier_logits=out.radar_inlier_logits, radar_inlier_weight=inlier_weight)
+            for group in optimizer.param_groups:
+                group["lr"] = tc.lr * lr_factor(step, tc.lr_warmup_steps)
+            optimizer.zero_grad(set_to_none=True)
+            terms["total"].backward()
+            if tc.grad_clip_norm > 0:
+                torch.nn.utils.clip_grad_norm_(params, tc.grad_clip_norm)
+            optimizer.step()
+            step += 1
+            for k, v in terms.items():
+                sums[k] = sums.get(k, 0.0) + float(v.detach())
+            n += 1
+        elapsed = time.perf_counter() - t0
+        record: dict[str, Any] = {"epoch": epoch + 1, "loss": {k: v / max(n, 1) for k, v in sums.items()},
+                                  "nll": use_nll, "seconds": elapsed,
+                                  "samples_per_s": len(order) / max(elapsed, 1e-9)}
+        if val:
+            record["val"] = validate_encoded(model, cfg, val)
+        v = record.get("val", {})
+        score = next((float(v[k]) for k in ("t_err_pct", "frame_t_rmse_m") if k in v and math.isfinite(v[k])),
+                     record["loss"].get("total", math.inf))
+        record["score"] = score
+        history.append(record)
+        is_best = score < best
+        best = min(best, score)
+        save(epoch + 1, {"history": history, "best_score": best}, is_best)
+        log.info("heads epoch %d/%d loss %.4g (%s) %.0f windows/s%s", epoch + 1, tc.epochs,
+                 record["loss"].get("total", float("nan")), "nll" if use_nll else "mse", record["samples_per_s"],
+                 "".join(f" val {k} {v[k]:.4g}" for k in ("t_err_pct", "r_err_deg_per_100m", "frame_t_rmse_m")
+                         if k in v))
+    return history
