@@ -23,6 +23,9 @@ model:
   radar_match_chunk: 64
   radar_desc_proj_channels: 4
   radar_feature_dim: 128
+  radar_max_range_m: 0.0                  # keypoints beyond this range get weight 0 (0: no mask);
+                                          # the simulated radar reaches 68 m (272 bins x 0.25 m)
+  radar_inlier_hidden_dim: 16             # inlier classifier (pose_prior: imu_radar)
   camera_encoder_channels: [16, 24, 32]
   camera_fmap_dim: 64
   camera_hidden_dim: 32
@@ -41,6 +44,8 @@ model:
   temporal_hidden_dim: 128
   temporal_layers: 1
   pose_head_hidden_dim: 64
+  pose_prior: none                        # none (the paper) | imu | imu_radar: the head refines a
+                                          # gyro rotation (+ radar inlier translation), network/prior.py
   covariance: diag
   covariance_head_hidden_dim: 64
   log_var_min: -12.0
@@ -51,6 +56,8 @@ train: {}  # hybrid/train/config.py TrainConfig: paper defaults (Adam 1e-4, batc
   # from single-sensor runs; docs/RESULTS.md lists the recipes that were measured.
   # train.aux_radar_match_weight=1.0 adds the radar correspondence loss (not in the paper; the
   # matcher learns from it on CPU budgets where the SVD loss alone taught it nothing).
+  # train.stage=heads trains fusion, temporal, heads and the radar inlier classifier on cached
+  # frozen encoder outputs (hybrid/train/heads_stage.py); train.lr_warmup_steps warms the LR up.
 graph:  # factor graph (graphs/config.py GraphConfig; defaults shown)
   # IMU noise, datasheet units (automotive MEMS, Bosch BMI088 class)
   accel_noise_density: 2.0e-3       # m/s^2/sqrt(Hz)

@@ -44,13 +44,6 @@ class PosePrior(str, enum.Enum):
     IMU_RADAR = "imu_radar"
 
 
-class RadarMatchWeights(str, enum.Enum):
-    """How the radar encoder weights its matches in the SVD (``network.radar_encoder``)."""
-
-    PRODUCT = "product"  # keypoint score x pseudo-point score x descriptor similarity (the paper)
-    LEARNED = "learned"  # an inlier classifier on per-match evidence (``network.inliers``)
-
-
 class MissingCamera(str, enum.Enum):
     """What replaces the camera feature of a frame whose image pair is not valid."""
 
@@ -96,7 +89,6 @@ class ModelConfig:
     # Keypoints farther than this from the radar get weight 0 (no returns there: the image
     # corners lie beyond the sensor's range); 0 = no range mask.
     radar_max_range_m: float = 0.0
-    radar_match_weights: RadarMatchWeights = RadarMatchWeights.PRODUCT
     radar_inlier_hidden_dim: int = 16
 
     # --- camera encoder (RAFT-small-like, from scratch) ---
@@ -133,7 +125,7 @@ class ModelConfig:
         # Accept plain strings when constructed directly (the YAML loader converts already).
         for name, enum_cls in (("fusion", FusionMode), ("covariance", CovarianceMode),
                                ("missing_camera", MissingCamera),
-                               ("pose_prior", PosePrior), ("radar_match_weights", RadarMatchWeights)):
+                               ("pose_prior", PosePrior)):
             value = getattr(self, name)
             if not isinstance(value, enum_cls):
                 try:

@@ -45,6 +45,12 @@ def pixel_to_metres(uv_px: torch.Tensor, radar_px: int, res_m: float) -> torch.T
     return torch.stack([x_m, y_m], dim=-1)
 
 
+def metres_to_pixel(xy_m: torch.Tensor, radar_px: int, res_m: float) -> torch.Tensor:
+    """Inverse of :func:`pixel_to_metres`: ``(..., 2)`` ``[x_fwd, y_right]`` [m] -> ``[u, v]`` [px]."""
+    centre_px = radar_px / 2.0 - 0.5
+    return torch.stack([xy_m[..., 1] / res_m + centre_px, centre_px - xy_m[..., 0] / res_m], dim=-1)
+
+
 def yaw_to_matrix(yaw_rad: torch.Tensor) -> torch.Tensor:
     """``(...,)`` yaw [rad] -> ``(..., 2, 2)`` rotation ``[[c, -s], [s, c]]``."""
     c, s = torch.cos(yaw_rad), torch.sin(yaw_rad)

@@ -99,6 +99,7 @@ class RaciNetOutput:
     prior_pose: torch.Tensor | None = None  # (B, W, 6) the pose prior (None without one)
     radar_inlier_logits: torch.Tensor | None = None  # (B, W, N) (pose_prior=imu_radar only)
     prior_quality: torch.Tensor | None = None  # (B, W, N_QUALITY) (pose_prior=imu_radar only)
+    radar: RadarEncoding | None = None  # the radar encoder's full output (training losses)
 
 
 def _cached(entry, cached_valid: torch.Tensor | None, valid_first: torch.Tensor):
@@ -315,6 +316,7 @@ class RaciNet(nn.Module):
             prior_pose=prior,
             radar_inlier_logits=fit.logits if fit is not None else None,
             prior_quality=fit.quality if fit is not None else None,
+            radar=radar,
         )
 
     def step(

@@ -134,6 +134,9 @@ class RadarEncoding:
     match_weights: torch.Tensor  # (B, W, N)
     last_scan: ScanEncoding  # encoding of scan W (batch B), to pass as ``first`` of the next window
     evidence: MatchEvidence | None = None  # per-match inputs of the inlier classifier
+    # (desc_kp (B*W, N, C), target descriptor maps (B*W, C, h, w)): what the descriptor loss
+    # (network.losses.radar_descriptor_loss) classifies the true target cell with
+    match_descriptors: tuple[torch.Tensor, torch.Tensor] | None = None
 
 
 @dataclass
@@ -256,4 +259,5 @@ class RadarEncoder(nn.Module):
             evidence=MatchEvidence(*(x.reshape(batch, n_frames, n_kp) for x in (
                 kp_score, pseudo_score, similarity, (match[..., 2] + 1e-6).sqrt() * cfg.radar_res_m,
                 match[..., 3], in_range))),
+            match_descriptors=(desc_kp, tgt(desc)),
         )

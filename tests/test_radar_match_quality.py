@@ -27,6 +27,19 @@ def test_match_quality_of_a_trained_checkpoint(tiny_dataset, tiny_checkpoint):
     for key in ("median_err_m", "top_median_err_m", "svd_tx_rmse_m", "true_tx_std_m"):
         assert math.isfinite(q[key]) and q[key] >= 0, key
     assert 0.0 <= q["within_1m"] <= 1.0 and 0.0 <= q["top_within_1m"] <= 1.0
+    assert 0.0 <= q["inlier_share"] <= 1.0 and 0.0 <= q["svd_inlier_weight_share"] <= 1.0
+    assert "prior_t_rmse_m" not in q  # no pose prior in this model
+
+
+def test_match_quality_of_a_prior_model_reports_the_inlier_fit(tiny_dataset, tmp_path):
+    cfg = tiny_config(model={"pose_prior": "imu_radar"})
+    path = save_checkpoint(tmp_path / "prior.pt", config=cfg, model_state=RaciNet(cfg.model).state_dict(),
+                           epoch=0, loss_weights=torch.ones(6))
+    q = rmq.match_quality(path, tiny_dataset, "val", 1, 4)
+    assert 0.0 <= q["inlier_weight_share"] <= 1.0
+    assert math.isfinite(q["prior_t_rmse_m"]) and q["prior_t_rmse_m"] >= 0
+    # the untrained model's yaw is the integrated gyro's: far better than any radar SVD here
+    assert q["prior_yaw_rmse_deg"] < 0.1 < q["svd_yaw_rmse_deg"]
 
 
 def test_match_quality_errors(tiny_dataset, tmp_path):

@@ -50,6 +50,8 @@ class TrainConfig:
     aux_radar_inlier_weight: weight of the radar inlier classification loss
         (``network.inliers.inlier_loss``, each match against the true motion's label); used only
         by a model with ``pose_prior=imu_radar`` and ``data.pose_frame=radar``.
+    aux_radar_descriptor_weight: weight of the matcher's target-cell cross-entropy
+        (``network.losses.radar_descriptor_loss``, Under the Radar / HERO style; full stage only).
     stage: ``full`` trains the whole network end to end; ``heads`` runs the (frozen) encoders
         once over the data and trains the fusion, temporal model, heads and radar inlier
         classifier on the cached encodings (``hybrid/train/heads_stage.py``), ~1000x cheaper per
@@ -79,6 +81,7 @@ class TrainConfig:
     aux_radar_match_weight: float = 0.0
     aux_camera_photometric_weight: float = 0.0
     aux_radar_inlier_weight: float = 1.0
+    aux_radar_descriptor_weight: float = 0.0
     stage: str = "full"
     lr_warmup_steps: int = 0
     weight_decay: float = 0.0
@@ -110,7 +113,7 @@ class TrainConfig:
         if self.stage not in STAGES:
             raise ValueError(f"train.stage: {self.stage!r} is not one of {list(STAGES)}")
         for name in ("aux_radar_weight", "aux_radar_match_weight", "aux_camera_photometric_weight",
-                     "aux_radar_inlier_weight"):
+                     "aux_radar_inlier_weight", "aux_radar_descriptor_weight"):
             if getattr(self, name) < 0:
                 raise ValueError(f"train.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("nll_warmup_epochs", "max_windows_per_epoch", "num_workers", "threads",

@@ -36,7 +36,7 @@ from hybrid.train.checkpoint import load_checkpoint, load_model_state, save_chec
 from hybrid.train.config import split_init_entry
 from hybrid.train.distributed import DistContext, pick_device
 from hybrid.train.heads_stage import encode_sequence, encode_windows, lr_factor, train_heads
-from network.losses import format_loss_weights, loss_weights, raci_loss
+from network.losses import format_loss_weights, loss_weights, raci_loss, radar_descriptor_loss
 from network.prior import frame_dt_from_stamps
 from network.raci_net import RaciNet
 
@@ -272,6 +272,7 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
         log.warning("train.aux_camera_photometric_weight is ignored: it needs model.use_camera")
     half_extent_m = 0.5 * cfg.model.radar_px * cfg.model.radar_res_m
     inlier_weight = tc.aux_radar_inlier_weight if radar_aux else 0.0
+    desc_weight = tc.aux_radar_descriptor_weight if radar_aux else 0.0
     w_dev = weights.to(device)
     global_step = start_epoch * math.ceil(
         (min(len(ds), tc.max_windows_per_epoch or len(ds)) // ctx.world_size) / tc.batch_size)
@@ -312,6 +313,13 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
                               camera_photometric_weight=photo_weight,
                               radar_inlier_logits=out.radar_inlier_logits,
                               radar_inlier_weight=inlier_weight if out.radar_inlier_logits is not None else 0.0)
+            if desc_weight > 0:
+                enc = out.radar
+                terms["radar_desc"] = radar_descriptor_loss(
+                    enc.keypoints_m, enc.evidence.lse, *enc.match_descriptors, b["target"][..., [0, 1, 5]],
+                    cfg.model.radar_px, cfg.model.radar_res_m, cfg.model.radar_match_temperature,
+                    enc.evidence.in_range)
+                terms["total"] = terms["total"] + desc_weight * terms["radar_desc"]
             for group in optimizer.param_groups:  # linear warm-up
                 group["lr"] = tc.lr * lr_factor(global_step, tc.lr_warmup_steps)
             global_step += 1

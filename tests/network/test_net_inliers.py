@@ -112,3 +112,23 @@ def test_encoder_range_mask_zeroes_the_far_keypoints():
     assert far.any() and (~far).any()
     assert out.match_weights[far].eq(0).all() and out.evidence.in_range[far].eq(0).all()
     assert out.match_weights[~far].gt(0).all()
+
+
+def test_descriptor_loss_is_small_at_the_true_cell_and_large_elsewhere():
+    from network.kabsch import metres_to_pixel, pixel_to_metres
+    from network.keypoints import sample_at
+    from network.losses import radar_descriptor_loss
+
+    uv = torch.tensor([[[3.0, 4.0], [10.5, 2.0]]])
+    torch.testing.assert_close(metres_to_pixel(pixel_to_metres(uv, 16, 0.5), 16, 0.5), uv)
+    torch.manual_seed(0)
+    # one distinct descriptor per cell of a 16 x 16 map; scan k+1 = scan k (no motion)
+    desc_map = torch.nn.functional.normalize(torch.randn(1, 64, 16, 16), dim=1)
+    kp_uv = torch.tensor([[[3.0, 4.0], [9.0, 12.0], [6.0, 6.0]]])
+    desc_kp = torch.nn.functional.normalize(sample_at(desc_map, kp_uv, 16), dim=-1)
+    kp_m = pixel_to_metres(kp_uv, 16, 1.0)[:, None]  # (B, W, N, 2)
+    match = softmax_match(desc_kp, desc_map, 1, 0.05, 0, with_stats=True)
+    lse = match[..., 3][:, None]
+    still = radar_descriptor_loss(kp_m, lse, desc_kp, desc_map, torch.zeros(1, 1, 3), 16, 1.0, 0.05)
+    moved = radar_descriptor_loss(kp_m, lse, desc_kp, desc_map, torch.tensor([[[2.0, 1.0, 0.0]]]), 16, 1.0, 0.05)
+    assert float(still) < 0.05 and float(moved) > 10.0
