@@ -275,9 +275,10 @@ def test_training_with_the_imu_radar_prior_and_the_inlier_loss(tmp_path, tiny_da
     from hybrid.data.sequence import BoreasSequence, find_sequences
 
     cfg = tiny_config(model={"pose_prior": "imu_radar", "radar_max_range_m": 30.0},
-                      train={"epochs": 1, "lr_warmup_steps": 3})
+                      train={"epochs": 1, "lr_warmup_steps": 3, "aux_radar_descriptor_weight": 0.5})
     result = train(cfg, tiny_dataset, tmp_path / "prior")
     assert result.history[0]["loss"]["radar_inlier"] > 0
+    assert result.history[0]["loss"]["radar_desc"] > 0  # the target-cell cross-entropy
     ckpt = load_checkpoint(result.last)
     seq = BoreasSequence(find_sequences(tiny_dataset / "train")[0], cfg.data)
     np.testing.assert_allclose(ckpt.model_state["R_pose_body"].numpy(),
