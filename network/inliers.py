@@ -110,7 +110,12 @@ class InlierClassifier(nn.Module):
         """Args: keypoints_m, pseudo_m ``(..., N, 2)``; evidence: a
         :class:`network.radar_encoder.MatchEvidence` of ``(..., N)`` fields; yaw ``(...)`` the
         prior rotation [rad]; yaw_svd ``(...)`` the radar's own SVD yaw (its disagreement with
-        the prior is a quality number)."""
+        the prior is a quality number). Runs in float32 under a bf16 autocast."""
+        with torch.autocast(device_type=keypoints_m.device.type, enabled=False):
+            return self._fit(keypoints_m.float(), pseudo_m.float(), evidence, yaw.float(), yaw_svd.float())
+
+    def _fit(self, keypoints_m, pseudo_m, evidence, yaw, yaw_svd) -> InlierFit:
+        evidence = type(evidence)(*(x.float() for x in evidence.fields()))
         mask = evidence.in_range
         votes = translation_votes(keypoints_m, pseudo_m, yaw)
         mode, density = consensus_mode(votes.detach(), mask)

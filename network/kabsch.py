@@ -73,6 +73,11 @@ def weighted_kabsch_2d(
     batch, n_points = src_m.shape[:2]
     check_shape("tgt_m", tgt_m, (batch, n_points, 2), "(B, N, 2)")
     check_shape("weights", weights, (batch, n_points), "(B, N)")
+    with torch.autocast(device_type=src_m.device.type, enabled=False):  # fp32 under bf16 autocast
+        return _weighted_kabsch_2d(src_m.float(), tgt_m.float(), weights.float())
+
+
+def _weighted_kabsch_2d(src_m: torch.Tensor, tgt_m: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     w = weights / (weights.sum(dim=1, keepdim=True) + _EPS)  # (B, N), sums to 1
     centroid_src = (w[..., None] * src_m).sum(dim=1)  # (B, 2)
     centroid_tgt = (w[..., None] * tgt_m).sum(dim=1)

@@ -57,6 +57,8 @@ class TrainConfig:
         classifier on the cached encodings (``hybrid/train/heads_stage.py``), ~1000x cheaper per
         window. Start it from trained encoders with ``init_from``.
     lr_warmup_steps: Adam steps of linear learning-rate warm-up (0 = none).
+    autocast_bf16: full stage: forward and loss under ``torch.autocast`` in bfloat16 (for a GPU;
+        the weighted SVD, the inlier fit and the gyro integration stay in float32/float64).
     max_windows_per_epoch: cap on training windows per epoch (0 = all), for CPU budgets.
     device: ``auto`` (CUDA when present), ``cpu`` or ``cuda[:N]``.
     init_from: checkpoints whose ``init_modules`` weights start this run (empty = random init);
@@ -84,6 +86,7 @@ class TrainConfig:
     aux_radar_descriptor_weight: float = 0.0
     stage: str = "full"
     lr_warmup_steps: int = 0
+    autocast_bf16: bool = False
     weight_decay: float = 0.0
     grad_clip_norm: float = 10.0
     max_windows_per_epoch: int = 0

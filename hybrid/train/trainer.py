@@ -297,29 +297,31 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
                        leave=False, disable=None)
         for step, batch in enumerate(loader):
             b = {k: (v.to(device) if isinstance(v, torch.Tensor) else v) for k, v in batch.items()}
-            out = net(b["radar"], b["camera"], b["imu"], camera_valid=b["camera_valid"],
-                      radar_valid=b["radar_valid"], frame_dt_s=frame_dt_from_stamps(b["t_us"]),
-                      R_pose_body=b["R_pose_body"])
-            terms = raci_loss(out.pose, b["target"], w_dev, use_nll, log_var=out.log_var,
-                              cov=out.cov, covariance=cfg.model.covariance,
-                              radar_pose_aux=out.radar_pose_aux,
-                              radar_target=_radar_aux_target(cfg, b["target"]),
-                              radar_aux_weight=aux_weight, nll_weight=tc.nll_weight,
-                              nll_detach_pose=tc.nll_detach_pose,
-                              radar_matches=(out.radar_keypoints_m, out.radar_pseudo_m),
-                              radar_half_extent_m=half_extent_m, radar_match_weight=match_weight,
-                              camera=b["camera"], camera_flow=out.camera_flow,
-                              camera_frame_valid=out.flags[..., 0] > 0.5,
-                              camera_photometric_weight=photo_weight,
-                              radar_inlier_logits=out.radar_inlier_logits,
-                              radar_inlier_weight=inlier_weight if out.radar_inlier_logits is not None else 0.0)
-            if desc_weight > 0:
-                enc = out.radar
-                terms["radar_desc"] = radar_descriptor_loss(
-                    enc.keypoints_m, enc.evidence.lse, *enc.match_descriptors, b["target"][..., [0, 1, 5]],
-                    cfg.model.radar_px, cfg.model.radar_res_m, cfg.model.radar_match_temperature,
-                    enc.evidence.in_range)
-                terms["total"] = terms["total"] + desc_weight * terms["radar_desc"]
+            # bf16 autocast (a GPU path): the SVD, inlier fit and gyro integration cast to fp32
+            with torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=tc.autocast_bf16):
+                out = net(b["radar"], b["camera"], b["imu"], camera_valid=b["camera_valid"],
+                          radar_valid=b["radar_valid"], frame_dt_s=frame_dt_from_stamps(b["t_us"]),
+                          R_pose_body=b["R_pose_body"])
+                terms = raci_loss(out.pose.float(), b["target"], w_dev, use_nll, log_var=out.log_var.float(),
+                                  cov=out.cov.float(), covariance=cfg.model.covariance,
+                                  radar_pose_aux=out.radar_pose_aux,
+                                  radar_target=_radar_aux_target(cfg, b["target"]),
+                                  radar_aux_weight=aux_weight, nll_weight=tc.nll_weight,
+                                  nll_detach_pose=tc.nll_detach_pose,
+                                  radar_matches=(out.radar_keypoints_m, out.radar_pseudo_m),
+                                  radar_half_extent_m=half_extent_m, radar_match_weight=match_weight,
+                                  camera=b["camera"], camera_flow=out.camera_flow,
+                                  camera_frame_valid=out.flags[..., 0] > 0.5,
+                                  camera_photometric_weight=photo_weight,
+                                  radar_inlier_logits=out.radar_inlier_logits,
+                                  radar_inlier_weight=inlier_weight if out.radar_inlier_logits is not None else 0.0)
+                if desc_weight > 0:
+                    enc = out.radar
+                    terms["radar_desc"] = radar_descriptor_loss(
+                        enc.keypoints_m, enc.evidence.lse, *enc.match_descriptors, b["target"][..., [0, 1, 5]],
+                        cfg.model.radar_px, cfg.model.radar_res_m, cfg.model.radar_match_temperature,
+                        enc.evidence.in_range)
+                    terms["total"] = terms["total"] + desc_weight * terms["radar_desc"]
             for group in optimizer.param_groups:  # linear warm-up
                 group["lr"] = tc.lr * lr_factor(global_step, tc.lr_warmup_steps)
             global_step += 1

@@ -316,3 +316,13 @@ def test_heads_stage_trains_only_the_blocks_after_the_encoders(tmp_path, tiny_da
     load_model_state(model, load_checkpoint(result.last), result.last)
     val = validate(model, cfg, find_sequences(tiny_dataset / "val"), torch.device("cpu"))
     assert val["frame_t_rmse_m"] == pytest.approx(result.history[-1]["val"]["frame_t_rmse_m"], rel=1e-4)
+
+
+def test_training_under_bf16_autocast_runs_with_finite_losses(tmp_path, tiny_dataset):
+    """train.autocast_bf16 (the GPU path; CPU autocast here): one epoch with finite losses."""
+    import math
+
+    cfg = tiny_config(model={"pose_prior": "imu_radar"}, train={"epochs": 1, "autocast_bf16": True})
+    history = train(cfg, tiny_dataset, tmp_path / "bf16").history
+    assert all(math.isfinite(v) for v in history[0]["loss"].values())
+    assert history[0]["loss"]["radar_inlier"] > 0
