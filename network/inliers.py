@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from network.kabsch import position_in_next_scan, yaw_to_matrix
+from network.kabsch import at_least_fp32, position_in_next_scan, yaw_to_matrix
 
 VOTE_SIGMA_M = 1.0  # kernel width of the translation votes [m] (2 cells of the matching map)
 INLIER_RADIUS_M = 1.0  # a match is an inlier when its pseudo-point is this close to the truth [m]
@@ -112,10 +112,11 @@ class InlierClassifier(nn.Module):
         prior rotation [rad]; yaw_svd ``(...)`` the radar's own SVD yaw (its disagreement with
         the prior is a quality number). Runs in float32 under a bf16 autocast."""
         with torch.autocast(device_type=keypoints_m.device.type, enabled=False):
-            return self._fit(keypoints_m.float(), pseudo_m.float(), evidence, yaw.float(), yaw_svd.float())
+            return self._fit(*(at_least_fp32(x) for x in (keypoints_m, pseudo_m)), evidence,
+                             *(at_least_fp32(x) for x in (yaw, yaw_svd)))
 
     def _fit(self, keypoints_m, pseudo_m, evidence, yaw, yaw_svd) -> InlierFit:
-        evidence = type(evidence)(*(x.float() for x in evidence.fields()))
+        evidence = type(evidence)(*(at_least_fp32(x) for x in evidence.fields()))
         mask = evidence.in_range
         votes = translation_votes(keypoints_m, pseudo_m, yaw)
         mode, density = consensus_mode(votes.detach(), mask)

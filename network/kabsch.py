@@ -21,6 +21,11 @@ _EPS = 1e-9
 _R2_EPS = 1e-12  # below this x^2 + y^2 the angle of (x, y) is defined as 0
 
 
+def at_least_fp32(x: torch.Tensor) -> torch.Tensor:
+    """``x`` in float32 if it is a half/bfloat16 tensor (autocast output), else unchanged."""
+    return x.float() if x.dtype in (torch.float16, torch.bfloat16) else x
+
+
 def safe_atan2(y: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
     """``atan2(y, x)``, 0 where ``x^2 + y^2 < 1e-12``, with finite gradients everywhere."""
     tiny = x * x + y * y < _R2_EPS
@@ -74,7 +79,7 @@ def weighted_kabsch_2d(
     check_shape("tgt_m", tgt_m, (batch, n_points, 2), "(B, N, 2)")
     check_shape("weights", weights, (batch, n_points), "(B, N)")
     with torch.autocast(device_type=src_m.device.type, enabled=False):  # fp32 under bf16 autocast
-        return _weighted_kabsch_2d(src_m.float(), tgt_m.float(), weights.float())
+        return _weighted_kabsch_2d(at_least_fp32(src_m), at_least_fp32(tgt_m), at_least_fp32(weights))
 
 
 def _weighted_kabsch_2d(src_m: torch.Tensor, tgt_m: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
