@@ -46,6 +46,7 @@ model:
   pose_head_hidden_dim: 64
   pose_prior: none                        # none (the paper) | imu | imu_radar: the head refines a
                                           # gyro rotation (+ radar inlier translation), network/prior.py
+  pose_prior_refine_rotation: true        # false: the prior's (gyro) rotation is kept as it is
   covariance: diag
   covariance_head_hidden_dim: 64
   log_var_min: -12.0

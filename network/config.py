@@ -115,6 +115,9 @@ class ModelConfig:
     temporal_layers: int = 1
     pose_head_hidden_dim: int = 64
     pose_prior: PosePrior = PosePrior.NONE
+    # With a prior: false keeps the prior's rotation (the integrated gyro) as it is and lets
+    # the head refine only the translation.
+    pose_prior_refine_rotation: bool = True
     covariance: CovarianceMode = CovarianceMode.DIAG
     covariance_head_hidden_dim: int = 64
     log_var_min: float = -12.0  # clamp of predicted log-variances [log m^2 / log rad^2]

@@ -33,9 +33,10 @@ class PoseHead(nn.Module):
     pose_mean: torch.Tensor
     pose_std: torch.Tensor
 
-    def __init__(self, in_dim: int, hidden_dim: int, residual: bool = False) -> None:
+    def __init__(self, in_dim: int, hidden_dim: int, residual: bool = False, refine_rotation: bool = True) -> None:
         super().__init__()
         self.residual = residual
+        self.refine_rotation = refine_rotation
         self.register_buffer("pose_mean", torch.zeros(POSE_DIM))
         self.register_buffer("pose_std", torch.ones(POSE_DIM))
         self.mlp = nn.Sequential(nn.Linear(in_dim, hidden_dim), nn.LeakyReLU(0.1), nn.Linear(hidden_dim, POSE_DIM))
@@ -55,7 +56,10 @@ class PoseHead(nn.Module):
         if self.residual:
             if prior is None:
                 raise ValueError("PoseHead: a residual head needs the prior pose (B, W, 6)")
-            return prior + self.pose_std * self.mlp(h)
+            delta = self.pose_std * self.mlp(h)
+            if not self.refine_rotation:  # [t, r]: keep the prior's rotation
+                delta = torch.cat([delta[..., :3], torch.zeros_like(delta[..., 3:])], dim=-1)
+            return prior + delta
         return self.pose_mean + self.pose_std * self.mlp(h)
 
 

@@ -148,7 +148,8 @@ class RaciNet(nn.Module):
         self.temporal = TemporalLSTM(self.fusion.out_dim, cfg.temporal_hidden_dim, cfg.temporal_layers)
         prior_dim = POSE_DIM + self.n_quality if self.prior is not PosePrior.NONE else 0
         self.pose_head = PoseHead(cfg.temporal_hidden_dim + prior_dim, cfg.pose_head_hidden_dim,
-                                  residual=self.prior is not PosePrior.NONE)
+                                  residual=self.prior is not PosePrior.NONE,
+                                  refine_rotation=cfg.pose_prior_refine_rotation)
         cov_in_dim = self.fusion.mask_dim or self.fusion.out_dim  # concat fusion: no masks -> fused feature
         self.covariance_head = CovarianceHead(
             cov_in_dim + self.n_quality, cfg.covariance_head_hidden_dim, cfg.covariance, cfg.log_var_min,

@@ -56,6 +56,8 @@ class TrainConfig:
         once over the data and trains the fusion, temporal model, heads and radar inlier
         classifier on the cached encodings (``hybrid/train/heads_stage.py``), ~1000x cheaper per
         window. Start it from trained encoders with ``init_from``.
+    heads_cache: file keeping the heads stage's encodings between runs ("" = none); reused when
+        the encoders' weights, the data settings and the drives are the same, else rewritten.
     lr_warmup_steps: Adam steps of linear learning-rate warm-up (0 = none).
     autocast_bf16: full stage: forward and loss under ``torch.autocast`` in bfloat16 (for a GPU;
         the weighted SVD, the inlier fit and the gyro integration stay in float32/float64).
@@ -86,6 +88,7 @@ class TrainConfig:
     aux_radar_descriptor_weight: float = 0.0
     stage: str = "full"
     lr_warmup_steps: int = 0
+    heads_cache: str = ""
     autocast_bf16: bool = False
     weight_decay: float = 0.0
     grad_clip_norm: float = 10.0

@@ -146,6 +146,29 @@ def encode_sequence(model: RaciNet, path: Path, cfg: Config) -> EncodedSequence:
     return EncodedSequence(path=path, chunks=out, frames=frames)
 
 
+def encoding_key(model: RaciNet, cfg: Config, train_paths: list[Path], val_paths: list[Path]) -> str:
+    """What the cached encodings depend on: the encoders' weights, the data settings, the radar
+    range mask and the drives (sha256)."""
+    import hashlib
+    import json
+
+    from hybrid.config import config_to_dict
+
+    h = hashlib.sha256()
+    for name in ENCODERS + ("missing_radar", "missing_camera"):
+        part = getattr(model, name, None)
+        tensors = part.state_dict().items() if isinstance(part, torch.nn.Module) else (
+            [("", part.detach())] if part is not None else [])
+        for key, value in tensors:
+            h.update(f"{name}.{key}".encode())
+            h.update(value.detach().cpu().contiguous().numpy().tobytes())
+    meta = {"data": config_to_dict(cfg)["data"], "range": cfg.model.radar_max_range_m,
+            "train": [str(p) for p in train_paths], "val": [str(p) for p in val_paths],
+            "val_chunk": cfg.train.val_chunk}
+    h.update(json.dumps(meta, sort_keys=True).encode())
+    return h.hexdigest()
+
+
 def _predict(model: RaciNet, enc: EncodedWindows, state=None):
     return model.predict(enc.frame_features(), enc.imu, enc.frame_dt_s, enc.R_pose_body, state)
 

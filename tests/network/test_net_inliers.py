@@ -87,7 +87,7 @@ def test_inlier_loss_trains_the_classifier_towards_the_labels():
         opt.zero_grad()
         loss.backward()
         opt.step()
-    assert float(loss) < 0.5 * first
+    assert float(loss.detach()) < 0.5 * first
     fit = clf(kp, pseudo, ev, MOTION[:, 2] + 0.2, MOTION[:, 2])
     assert fit.prob[0, :20].mean() > 3 * fit.prob[0, 20:].mean()
 

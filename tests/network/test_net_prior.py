@@ -151,3 +151,13 @@ def test_streaming_step_equals_window_with_prior():
         s0 = net.step(radar[:, :2], camera[:, :2], imu[:, 0], frame_dt_s=dt[:, 0])
         s1 = net.step(radar[:, 1:], camera[:, 1:], imu[:, 1], state=s0.state, frame_dt_s=dt[:, 1])
     torch.testing.assert_close(torch.cat([s0.pose, s1.pose], 1), full.pose, atol=1e-5, rtol=1e-4)
+
+
+def test_rotation_stays_the_gyro_when_the_head_refines_only_the_translation():
+    torch.manual_seed(0)
+    net = RaciNet(ModelConfig(**TINY, pose_prior="imu", pose_prior_refine_rotation=False))
+    torch.nn.init.normal_(net.pose_head.mlp[-1].weight, std=0.5)  # a trained-looking residual
+    radar, camera, imu = _inputs()
+    out = net(radar, camera, imu, frame_dt_s=torch.full((2, 3), 0.25))
+    torch.testing.assert_close(out.pose[..., 3:], out.prior_pose[..., 3:], atol=0, rtol=0)
+    assert (out.pose[..., :3] - out.prior_pose[..., :3]).abs().max() > 1e-3

@@ -296,12 +296,18 @@ def test_heads_stage_trains_only_the_blocks_after_the_encoders(tmp_path, tiny_da
     """train.stage=heads: encoders frozen (their weights equal the init checkpoint's), the other
     blocks change, validation runs on the cached drive like the full trainer's."""
     full = train(tiny_config(train={"epochs": 1}), tiny_dataset, tmp_path / "full")
+    cache = tmp_path / "enc.pt"
     cfg = tiny_config(model={"pose_prior": "imu"},
                       train={"epochs": 2, "stage": "heads", "lr": 1e-2, "max_windows_per_epoch": 0,
-                             "init_from": [str(full.last)],
+                             "init_from": [str(full.last)], "heads_cache": str(cache),
                              "init_modules": ["radar_encoder", "camera_encoder", "imu_encoder"]})
     result = train(cfg, tiny_dataset, tmp_path / "heads")
     assert len(result.history) == 2 and result.history[0]["val"]["frame_t_rmse_m"] > 0
+    # a second run with the same encoders reads the cached encodings (same numbers)
+    stamp = cache.stat().st_mtime_ns
+    again = train(cfg, tiny_dataset, tmp_path / "heads2")
+    assert cache.stat().st_mtime_ns == stamp
+    assert again.history[-1]["val"]["frame_t_rmse_m"] == pytest.approx(result.history[-1]["val"]["frame_t_rmse_m"])
     before = load_checkpoint(full.last).model_state
     after = load_checkpoint(result.last).model_state
     for key in before:
