@@ -21,6 +21,11 @@ _EPS = 1e-9
 _R2_EPS = 1e-12  # below this x^2 + y^2 the angle of (x, y) is defined as 0
 
 
+def at_least_fp32(x: torch.Tensor) -> torch.Tensor:
+    """``x`` in float32 if it is a half/bfloat16 tensor (autocast output), else unchanged."""
+    return x.float() if x.dtype in (torch.float16, torch.bfloat16) else x
+
+
 def safe_atan2(y: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
     """``atan2(y, x)``, 0 where ``x^2 + y^2 < 1e-12``, with finite gradients everywhere."""
     tiny = x * x + y * y < _R2_EPS
@@ -45,6 +50,12 @@ def pixel_to_metres(uv_px: torch.Tensor, radar_px: int, res_m: float) -> torch.T
     return torch.stack([x_m, y_m], dim=-1)
 
 
+def metres_to_pixel(xy_m: torch.Tensor, radar_px: int, res_m: float) -> torch.Tensor:
+    """Inverse of :func:`pixel_to_metres`: ``(..., 2)`` ``[x_fwd, y_right]`` [m] -> ``[u, v]`` [px]."""
+    centre_px = radar_px / 2.0 - 0.5
+    return torch.stack([xy_m[..., 1] / res_m + centre_px, centre_px - xy_m[..., 0] / res_m], dim=-1)
+
+
 def yaw_to_matrix(yaw_rad: torch.Tensor) -> torch.Tensor:
     """``(...,)`` yaw [rad] -> ``(..., 2, 2)`` rotation ``[[c, -s], [s, c]]``."""
     c, s = torch.cos(yaw_rad), torch.sin(yaw_rad)
@@ -67,6 +78,11 @@ def weighted_kabsch_2d(
     batch, n_points = src_m.shape[:2]
     check_shape("tgt_m", tgt_m, (batch, n_points, 2), "(B, N, 2)")
     check_shape("weights", weights, (batch, n_points), "(B, N)")
+    with torch.autocast(device_type=src_m.device.type, enabled=False):  # fp32 under bf16 autocast
+        return _weighted_kabsch_2d(at_least_fp32(src_m), at_least_fp32(tgt_m), at_least_fp32(weights))
+
+
+def _weighted_kabsch_2d(src_m: torch.Tensor, tgt_m: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     w = weights / (weights.sum(dim=1, keepdim=True) + _EPS)  # (B, N), sums to 1
     centroid_src = (w[..., None] * src_m).sum(dim=1)  # (B, 2)
     centroid_tgt = (w[..., None] * tgt_m).sum(dim=1)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import torch
 
 from network.config import CovarianceMode
+from network.inliers import inlier_labels, inlier_loss
 from network.kabsch import radar_match_loss, radar_svd_loss
 from network.photometric import photometric_flow_loss
 from network.shapes import check_shape
@@ -91,6 +92,48 @@ def gaussian_nll_full(pred: torch.Tensor, target: torch.Tensor, cov: torch.Tenso
     return nll.to(pred.dtype)
 
 
+def radar_descriptor_loss(
+    keypoints_m: torch.Tensor,
+    lse: torch.Tensor,
+    desc_kp: torch.Tensor,
+    desc_map_tgt: torch.Tensor,
+    target: torch.Tensor,
+    radar_px: int,
+    res_m: float,
+    temperature: float,
+    in_range: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """Cross-entropy of the softmax matcher against the true target cell (Under the Radar / HERO).
+
+    The matcher's logits of keypoint ``i`` over the target cells are ``d_i · D_j / T``; the
+    loss is ``-log p_i(true) = logsumexp_j(d_i · D_j / T) - d_i · D(u_i) / T`` with ``D(u_i)`` the
+    (bilinear, re-normalised) target descriptor at the keypoint's true position ``u_i`` in scan
+    k+1 (from the true motion). It teaches each descriptor to single out its own cell, not only
+    a soft-argmax near it. Averaged over the keypoints whose true position stays in the image
+    (and within range, ``in_range``).
+
+    Args:
+        keypoints_m: ``(B, W, N, 2)`` keypoints of scan k [m]; lse ``(B, W, N)`` the matcher's
+            logsumexp (``MatchEvidence.lse``); desc_kp ``(B*W, N, C)``, desc_map_tgt
+            ``(B*W, C, h, w)`` (``RadarEncoding.match_descriptors``); target ``(B, W, 3)``
+            ``[t_x, t_y, yaw]`` of ``T_k_k1``; in_range ``(B, W, N)`` or None.
+    """
+    from network.kabsch import metres_to_pixel, position_in_next_scan
+    from network.keypoints import sample_at
+
+    batch, n_frames, n_kp = lse.shape
+    true_k1 = position_in_next_scan(keypoints_m, target)  # (B, W, N, 2)
+    half_m = 0.5 * radar_px * res_m
+    valid = (true_k1.abs() < half_m).all(-1).to(lse.dtype)
+    if in_range is not None:
+        valid = valid * in_range
+    uv = metres_to_pixel(true_k1, radar_px, res_m).reshape(batch * n_frames, n_kp, 2)
+    d_true = torch.nn.functional.normalize(sample_at(desc_map_tgt, uv, radar_px), dim=-1)
+    logit_true = (desc_kp * d_true).sum(-1).reshape(batch, n_frames, n_kp) / temperature
+    ce = lse - logit_true
+    return (ce * valid).sum() / valid.sum().clamp(min=1.0)
+
+
 def raci_loss(
     pose: torch.Tensor,
     target: torch.Tensor,
@@ -111,6 +154,8 @@ def raci_loss(
     camera_flow: torch.Tensor | None = None,
     camera_frame_valid: torch.Tensor | None = None,
     camera_photometric_weight: float = 0.0,
+    radar_inlier_logits: torch.Tensor | None = None,
+    radar_inlier_weight: float = 0.0,
 ) -> dict[str, torch.Tensor]:
     """The training objective.
 
@@ -136,9 +181,13 @@ def raci_loss(
         camera ``(B, W+1, 3, H, W)``, camera_flow ``(B, W, 2, H/8, W/8)`` (the network's
             ``camera_flow``), camera_frame_valid ``(B, W)``: used when
             ``camera_photometric_weight > 0`` (:func:`network.photometric.photometric_flow_loss`).
+        radar_inlier_logits ``(B, W, N)`` (the network's, ``pose_prior=imu_radar``): with
+            ``radar_matches``, ``radar_target`` and ``radar_half_extent_m``, the binary
+            cross-entropy of each match's inlier logit against the true motion's label
+            (:func:`network.inliers.inlier_loss`), used when ``radar_inlier_weight > 0``.
     Returns:
-        dict with ``total``, ``mse`` and, when computed, ``nll``, ``radar_svd``, ``radar_match``
-        and ``camera_photo``.
+        dict with ``total``, ``mse`` and, when computed, ``nll``, ``radar_svd``, ``radar_match``,
+        ``radar_inlier`` and ``camera_photo``.
     """
     terms = {"mse": weighted_mse(pose, target, weights)}
     total = terms["mse"]
@@ -165,6 +214,14 @@ def raci_loss(
         terms["radar_match"] = radar_match_loss(radar_matches[0], radar_matches[1], radar_target,
                                                 radar_half_extent_m)
         total = total + radar_match_weight * terms["radar_match"]
+    if radar_inlier_weight > 0:
+        if radar_inlier_logits is None or radar_matches is None or radar_target is None:
+            raise ValueError("raci_loss: radar_inlier_weight > 0 needs radar_inlier_logits, radar_matches "
+                             "and radar_target")
+        labels, valid = inlier_labels(radar_matches[0].detach(), radar_matches[1].detach(), radar_target,
+                                      radar_half_extent_m)
+        terms["radar_inlier"] = inlier_loss(radar_inlier_logits, labels, valid)
+        total = total + radar_inlier_weight * terms["radar_inlier"]
     if camera_photometric_weight > 0:
         if camera is None or camera_flow is None:
             raise ValueError("raci_loss: camera_photometric_weight > 0 needs camera (B, W+1, 3, H, W) "

@@ -27,17 +27,20 @@ from torch.utils.data import DataLoader, Subset
 
 from hybrid.config import Config, config_to_dict
 from hybrid.configio import to_yaml
-from hybrid.data.dataset import FrameWindowDataset, collate
+from hybrid.data.dataset import FrameWindowDataset, collate, pose_body_rotation
 from hybrid.data.fileio import write_text_atomic
-from hybrid.data.sequence import BoreasSequence, find_sequences
+from hybrid.data.sequence import find_sequences
 from hybrid.errors import CheckpointError, ConfigError, DataError, OutputError
-from hybrid.metrics import HEADLINE, evaluate_trajectory
-from hybrid.pipeline.inference import compose_open_loop, predict_sequence
+from hybrid.metrics import HEADLINE
+from hybrid.pipeline.inference import predict_sequence
 from hybrid.outdir import check_output_dir, clear_outputs, remove_stale_temps
 from hybrid.checkpoint import load_checkpoint, load_model_state, save_checkpoint
 from hybrid.train.config import split_init_entry
 from hybrid.train.distributed import DistContext, pick_device
-from network.losses import format_loss_weights, loss_weights, raci_loss
+from hybrid.train.validation import sequence_entry, summarise
+from hybrid.train.heads_stage import encode_sequence, encode_windows, encoding_key, lr_factor, train_heads
+from network.losses import format_loss_weights, loss_weights, raci_loss, radar_descriptor_loss
+from network.prior import frame_dt_from_stamps
 from network.raci_net import RaciNet
 
 log = logging.getLogger(__name__)
@@ -144,24 +147,8 @@ def validate(model: RaciNet, cfg: Config, sequences: list[Path], device: torch.d
     per_seq = []
     for path in sequences:
         pred = predict_sequence(model, path, cfg.data, device, chunk=cfg.train.val_chunk)
-        traj = compose_open_loop(pred.frames, pred.pose)
-        targets = np.stack([f.target for f in pred.frames])
-        t_rmse = float(np.sqrt(np.mean(np.sum((pred.pose[:, :3] - targets[:, :3]) ** 2, axis=1))))
-        r_rmse = float(np.degrees(np.sqrt(np.mean(np.sum((pred.pose[:, 3:] - targets[:, 3:]) ** 2,
-                                                         axis=1)))))
-        entry = {"sequence": path.name, "frame_t_rmse_m": t_rmse, "frame_r_rmse_deg": r_rmse}
-        res = evaluate_trajectory("open_loop", traj, path,
-                                  BoreasSequence(path, cfg.data).calib.T_applanix_radar,
-                                  frame=cfg.data.pose_frame.value).kitti(HEADLINE)
-        if res is not None:  # None: no ground truth, or not longer than 100 m
-            entry.update(t_err_pct=res.t_err_pct, r_err_deg_per_100m=res.r_err_deg_per_100m)
-        per_seq.append(entry)
-    out: dict[str, Any] = {"sequences": per_seq}
-    for key in ("frame_t_rmse_m", "frame_r_rmse_deg", "t_err_pct", "r_err_deg_per_100m"):
-        vals = [e[key] for e in per_seq if key in e]
-        if vals:
-            out[key] = float(np.mean(vals))
-    return out
+        per_seq.append(sequence_entry(path, pred.frames, pred.pose, cfg))
+    return summarise(per_seq)
 
 
 def _score(val: dict[str, Any], train_loss: float) -> float:
@@ -246,6 +233,11 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
     if cfg.model.use_imu:
         model.imu_encoder.fit_normalisation(torch.from_numpy(imu_samples).float())
     set_output_normalisation(model, targets)
+    if cfg.model.pose_prior.value != "none":
+        if cfg.model.pose_prior.value == "imu_radar" and cfg.data.pose_frame.value != "radar":
+            raise ConfigError("model.pose_prior=imu_radar: the radar fit's translation is in the radar "
+                              "frame; it needs data.pose_frame=radar")
+        model.set_pose_frame_rotation(torch.from_numpy(pose_body_rotation(ds.sequences[0], cfg.data)))
     if tc.init_from and not resume:
         source: dict[str, str] = {}
         for entry in tc.init_from:
@@ -266,6 +258,8 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
         if ctx.is_main:
             log.info("initialised %s", ", ".join(f"{m} from {p}" for m, p in source.items()))
     model.to(device)
+    if tc.stage == "heads":
+        return _train_heads_stage(model, cfg, ds, val_paths, out_dir, weights, ctx)
     optimizer = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     start_epoch, history, best_score = 0, [], math.inf
     last_path, best_path = out_dir / LAST, out_dir / BEST
@@ -301,7 +295,11 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
     if tc.aux_camera_photometric_weight > 0 and not cfg.model.use_camera and ctx.is_main:
         log.warning("train.aux_camera_photometric_weight is ignored: it needs model.use_camera")
     half_extent_m = 0.5 * cfg.model.radar_px * cfg.model.radar_res_m
+    inlier_weight = tc.aux_radar_inlier_weight if radar_aux else 0.0
+    desc_weight = tc.aux_radar_descriptor_weight if radar_aux else 0.0
     w_dev = weights.to(device)
+    global_step = start_epoch * math.ceil(
+        (min(len(ds), tc.max_windows_per_epoch or len(ds)) // ctx.world_size) / tc.batch_size)
 
     for epoch in range(start_epoch, tc.epochs):
         use_nll = epoch >= tc.nll_warmup_epochs
@@ -323,19 +321,34 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
                        leave=False, disable=None)
         for step, batch in enumerate(loader):
             b = {k: (v.to(device) if isinstance(v, torch.Tensor) else v) for k, v in batch.items()}
-            out = net(b["radar"], b["camera"], b["imu"], camera_valid=b["camera_valid"],
-                      radar_valid=b["radar_valid"])
-            terms = raci_loss(out.pose, b["target"], w_dev, use_nll, log_var=out.log_var,
-                              cov=out.cov, covariance=cfg.model.covariance,
-                              radar_pose_aux=out.radar_pose_aux,
-                              radar_target=_radar_aux_target(cfg, b["target"]),
-                              radar_aux_weight=aux_weight, nll_weight=tc.nll_weight,
-                              nll_detach_pose=tc.nll_detach_pose,
-                              radar_matches=(out.radar_keypoints_m, out.radar_pseudo_m),
-                              radar_half_extent_m=half_extent_m, radar_match_weight=match_weight,
-                              camera=b["camera"], camera_flow=out.camera_flow,
-                              camera_frame_valid=out.flags[..., 0] > 0.5,
-                              camera_photometric_weight=photo_weight)
+            # bf16 autocast (a GPU path): the SVD, inlier fit and gyro integration cast to fp32
+            with torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=tc.autocast_bf16):
+                out = net(b["radar"], b["camera"], b["imu"], camera_valid=b["camera_valid"],
+                          radar_valid=b["radar_valid"], frame_dt_s=frame_dt_from_stamps(b["t_us"]),
+                          R_pose_body=b["R_pose_body"])
+                terms = raci_loss(out.pose.float(), b["target"], w_dev, use_nll, log_var=out.log_var.float(),
+                                  cov=out.cov.float(), covariance=cfg.model.covariance,
+                                  radar_pose_aux=out.radar_pose_aux,
+                                  radar_target=_radar_aux_target(cfg, b["target"]),
+                                  radar_aux_weight=aux_weight, nll_weight=tc.nll_weight,
+                                  nll_detach_pose=tc.nll_detach_pose,
+                                  radar_matches=(out.radar_keypoints_m, out.radar_pseudo_m),
+                                  radar_half_extent_m=half_extent_m, radar_match_weight=match_weight,
+                                  camera=b["camera"], camera_flow=out.camera_flow,
+                                  camera_frame_valid=out.flags[..., 0] > 0.5,
+                                  camera_photometric_weight=photo_weight,
+                                  radar_inlier_logits=out.radar_inlier_logits,
+                                  radar_inlier_weight=inlier_weight if out.radar_inlier_logits is not None else 0.0)
+                if desc_weight > 0:
+                    enc = out.radar
+                    terms["radar_desc"] = radar_descriptor_loss(
+                        enc.keypoints_m, enc.evidence.lse, *enc.match_descriptors, b["target"][..., [0, 1, 5]],
+                        cfg.model.radar_px, cfg.model.radar_res_m, cfg.model.radar_match_temperature,
+                        enc.evidence.in_range)
+                    terms["total"] = terms["total"] + desc_weight * terms["radar_desc"]
+            for group in optimizer.param_groups:  # linear warm-up
+                group["lr"] = tc.lr * lr_factor(global_step, tc.lr_warmup_steps)
+            global_step += 1
             optimizer.zero_grad(set_to_none=True)
             terms["total"].backward()
             if tc.grad_clip_norm > 0:
@@ -388,3 +401,39 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
     return TrainResult(out_dir=out_dir, last=last_path,
                        best=best_path if best_path.exists() else None, history=history,
                        loss_weights=weights.numpy())
+
+
+def _train_heads_stage(model: RaciNet, cfg: Config, ds: FrameWindowDataset, val_paths: list[Path],
+                       out_dir: Path, weights: torch.Tensor, ctx: DistContext) -> TrainResult:
+    """``train.stage=heads`` (``hybrid/train/heads_stage.py``): single process, CPU tensors."""
+    if ctx.enabled:
+        raise ConfigError("train.stage=heads runs in one process; start it without torchrun")
+    model.cpu()
+    t0 = time.perf_counter()
+    cache_path = Path(cfg.train.heads_cache) if cfg.train.heads_cache else None
+    key = encoding_key(model, cfg, [s.root for s in ds.sequences], val_paths)
+    cached = torch.load(cache_path, weights_only=False) if cache_path and cache_path.is_file() else None
+    if cached is not None and cached.get("key") == key:
+        train_enc, val_enc = cached["train"], cached["val"]
+        log.info("heads stage: encodings from %s", cache_path)
+    else:
+        train_enc = encode_windows(model, ds)
+        val_enc = [encode_sequence(model, p, cfg) for p in val_paths]
+        if cache_path is not None:  # our own file of tensors and frame records
+            cache_path.parent.mkdir(parents=True, exist_ok=True)
+            torch.save({"key": key, "train": train_enc, "val": val_enc}, cache_path)
+    log.info("encoded %d training windows and %d validation drives in %.0f s", len(train_enc), len(val_enc),
+             time.perf_counter() - t0)
+    last_path, best_path = out_dir / LAST, out_dir / BEST
+
+    def save(epoch: int, metrics: dict[str, Any], is_best: bool) -> None:
+        save_checkpoint(last_path, config=cfg, model_state=model.state_dict(), epoch=epoch,
+                        loss_weights=weights, metrics=metrics)
+        if is_best:
+            save_checkpoint(best_path, config=cfg, model_state=model.state_dict(), epoch=epoch,
+                            loss_weights=weights, metrics=metrics)
+        _write_json_atomic(out_dir / HISTORY, metrics["history"])
+
+    history = train_heads(model, cfg, train_enc, val_enc, weights, save)
+    return TrainResult(out_dir=out_dir, last=last_path, best=best_path if best_path.exists() else None,
+                       history=history, loss_weights=weights.numpy())

@@ -1,0 +1,46 @@
+"""Validation numbers of a training run: the open-loop trajectory of each validation sequence
+scored by the same result record users get (``hybrid.metrics.evaluate_trajectory`` under
+``hybrid.metrics.HEADLINE``), plus per-frame RMSEs that are defined even on drives shorter than
+the shortest KITTI segment. The full trainer and the heads stage share these two functions."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hybrid.config import Config
+from hybrid.data.frames import EstimationFrame
+from hybrid.data.sequence import BoreasSequence
+from hybrid.metrics import HEADLINE, evaluate_trajectory
+from hybrid.pipeline.inference import compose_open_loop
+
+SUMMARY_KEYS = ("frame_t_rmse_m", "frame_r_rmse_deg", "t_err_pct", "r_err_deg_per_100m")
+
+
+def sequence_entry(path: Path, frames: list[EstimationFrame], pose: np.ndarray, cfg: Config
+                   ) -> dict[str, Any]:
+    """One validation sequence: ``pose`` (N, 6) ``[t, r]`` of its ``frames`` (with targets)."""
+    traj = compose_open_loop(frames, pose)
+    targets = np.stack([f.target for f in frames])
+    entry: dict[str, Any] = {
+        "sequence": path.name,
+        "frame_t_rmse_m": float(np.sqrt(np.mean(np.sum((pose[:, :3] - targets[:, :3]) ** 2, axis=1)))),
+        "frame_r_rmse_deg": float(np.degrees(np.sqrt(np.mean(np.sum((pose[:, 3:] - targets[:, 3:]) ** 2,
+                                                                    axis=1))))),
+    }
+    res = evaluate_trajectory("open_loop", traj, path, BoreasSequence(path, cfg.data).calib.T_applanix_radar,
+                              frame=cfg.data.pose_frame.value).kitti(HEADLINE)
+    if res is not None:  # None: no ground truth, or not longer than 100 m
+        entry.update(t_err_pct=res.t_err_pct, r_err_deg_per_100m=res.r_err_deg_per_100m)
+    return entry
+
+
+def summarise(per_seq: list[dict[str, Any]]) -> dict[str, Any]:
+    """Means over the sequences that define each number."""
+    out: dict[str, Any] = {"sequences": per_seq}
+    for key in SUMMARY_KEYS:
+        vals = [e[key] for e in per_seq if key in e]
+        if vals:
+            out[key] = float(np.mean(vals))
+    return out
