@@ -27,7 +27,7 @@ from hybrid.configio import merge, parse_overrides  # noqa: E402
 from hybrid.data.dataset import pose_body_rotation  # noqa: E402
 from hybrid.data.sequence import BoreasSequence  # noqa: E402
 from hybrid.errors import HybridError  # noqa: E402
-from hybrid.train.checkpoint import load_checkpoint, save_checkpoint  # noqa: E402
+from hybrid.checkpoint import load_checkpoint, save_checkpoint  # noqa: E402
 from network.raci_net import RaciNet  # noqa: E402
 
 

@@ -10,8 +10,8 @@ import torch
 
 from hybrid.data.sequence import BoreasSequence, find_sequences
 from hybrid.estimator import Estimator
-from hybrid.pipeline.inference import load_model, predict_sequence
-from hybrid.train.checkpoint import save_checkpoint
+from hybrid.checkpoint import load_model, save_checkpoint
+from hybrid.pipeline.inference import predict_sequence
 from network.raci_net import RaciNet
 from tiny import tiny_config
 
