@@ -28,7 +28,8 @@ from hybrid.config import load_config
 from hybrid.data.sequence import BoreasSequence
 from hybrid.pipeline.evaluate import ICP_SIGMAS, _icp_relative_poses, _kiss_relative_poses
 from hybrid.pipeline.sources import RelativePoses
-from hybrid.pipeline.smoothing import trajectory_metrics, truth_and_open_loop
+from hybrid.metrics import evaluate_trajectory
+from hybrid.pipeline.smoothing import truth_and_open_loop
 
 BASELINES = {"kiss-icp": _kiss_relative_poses, "radar-icp": _icp_relative_poses}
 
@@ -55,7 +56,8 @@ def bench_sequence(path: Path, no_deskew_row: bool = False) -> list[dict]:
         rel = fn(seq, cfg)
         wall_s = time.perf_counter() - t
         gt, open_loop = truth_and_open_loop(seq, rel)
-        m = trajectory_metrics(gt, open_loop)
+        m = evaluate_trajectory("open_loop", open_loop, seq.root, seq.calib.T_applanix_radar,
+                                ground_truth=gt).to_dict()
         rows.append({"sequence": seq.name, "baseline": name, "frames": len(rel.frames),
                      "length_m": gt.path_length_m(), "t_err_pct": m["t_err_pct"],
                      "r_err_deg_per_100m": m["r_err_deg_per_100m"], "ate_m": m["ate_m"],
