@@ -27,7 +27,7 @@ from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
-from hybrid.constants import RADAR_RANGE_OFFSET_M
+from hybrid.baselines.returns import strongest_returns
 from hybrid.data.radar import RadarScan
 from hybrid.errors import ConfigError, DataError
 from hybrid.geometry import inverse, se3_exp, se3_log
@@ -85,23 +85,9 @@ def scan_points(scan: RadarScan, cfg: KissIcpConfig = KissIcpConfig()) -> ScanPo
     Raises:
         DataError: the scan has no range bins.
     """
-    power = np.asarray(scan.power)
-    if power.ndim != 2 or power.shape[1] == 0:
-        raise DataError(f"scan_points: radar power must be (A, R) with R > 0, got {power.shape}")
-    A, R = power.shape
-    ranges = np.arange(R) * scan.range_res_m + RADAR_RANGE_OFFSET_M
-    p = power.astype(np.int16)
-    p[:, (ranges < cfg.min_range_m) | (ranges > cfg.max_range_m)] = -1
-    p[~np.asarray(scan.valid)] = -1
-    k = min(cfg.k_strongest, R)
-    idx = np.argpartition(-p, k - 1, axis=1)[:, :k]
-    keep = np.take_along_axis(p, idx, 1) >= cfg.min_power
-    rows = np.broadcast_to(np.arange(A)[:, None], idx.shape)[keep]
-    r = ranges[idx[keep]]
-    az = scan.azimuths_rad[rows]
-    xyz = np.stack([r * np.cos(az), r * np.sin(az), np.zeros_like(r)], axis=1)
-    dt_s = (scan.azimuth_t_us[rows] - scan.t_us).astype(np.float64) * 1e-6
-    return ScanPoints(xyz, dt_s)
+    pts = strongest_returns(scan, cfg.k_strongest, cfg.min_power, cfg.min_range_m, cfg.max_range_m)
+    xyz = np.concatenate([pts.xy_m, np.zeros((len(pts.xy_m), 1))], axis=1)
+    return ScanPoints(xyz, pts.dt_s)
 
 
 def pose_at_stamp(T_map_last: np.ndarray, last_delta: np.ndarray, frame_dt_s: float,

@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
-from hybrid.constants import RADAR_RANGE_OFFSET_M
+from hybrid.baselines.returns import strongest_returns
 from hybrid.data.radar import RadarScan
 from hybrid.errors import DataError
 
@@ -94,24 +94,8 @@ def extract_points(scan: RadarScan, cfg: IcpConfig = IcpConfig()) -> RadarPoints
     Raises:
         DataError: the scan has no range bins.
     """
-    power = np.asarray(scan.power)
-    if power.ndim != 2 or power.shape[1] == 0:
-        raise DataError(f"extract_points: radar power must be (A, R) with R > 0, got {power.shape}")
-    A, R = power.shape
-    ranges = np.arange(R) * scan.range_res_m + RADAR_RANGE_OFFSET_M
-    p = power.astype(np.int16)
-    p[:, ranges < cfg.min_range_m] = -1
-    p[~np.asarray(scan.valid)] = -1
-    k = min(cfg.k_strongest, R)
-    idx = np.argpartition(-p, k - 1, axis=1)[:, :k]
-    val = np.take_along_axis(p, idx, 1)
-    keep = val >= cfg.min_power
-    rows = np.broadcast_to(np.arange(A)[:, None], idx.shape)[keep]
-    r = ranges[idx[keep]]
-    az = scan.azimuths_rad[rows]
-    xy = np.stack([r * np.cos(az), r * np.sin(az)], axis=1)
-    dt = (scan.azimuth_t_us[rows] - scan.t_us).astype(np.float64) * 1e-6
-    pw = val[keep].astype(np.float64) / 255.0
+    pts = strongest_returns(scan, cfg.k_strongest, cfg.min_power, cfg.min_range_m)
+    xy, dt, pw = pts.xy_m, pts.dt_s, pts.power
     if len(xy) == 0:
         return RadarPoints(np.zeros((0, 2)), np.zeros(0), np.zeros(0))
     # voxel grid: average position, time and power per cell (power-weighted position)
