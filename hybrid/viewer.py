@@ -29,11 +29,10 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from hybrid.errors import ConfigError
+from hybrid.extras import require_extra
 
 log = logging.getLogger(__name__)
 
-INSTALL_HINT = "pip install 'raci-hybrid[viewer]' (or pip install rerun-sdk)"
 APP_ID = "raci-hybrid"
 TIMELINE = "radar_time"
 FRAME_TIMELINE = "frame"
@@ -48,12 +47,7 @@ _COLOURS = {"ground truth": (20, 20, 20), "open loop": (230, 120, 20), "smoothed
 
 def require_rerun():
     """The ``rerun`` module, or a one-line :class:`ConfigError` saying how to install it."""
-    try:
-        import rerun
-    except ImportError as err:
-        raise ConfigError(f"--rerun needs the rerun-sdk package ({err}); install it with: "
-                          f"{INSTALL_HINT}") from err
-    return rerun
+    return require_extra("rerun", "--rerun", "viewer", "rerun-sdk")
 
 
 @dataclass(frozen=True, eq=False)

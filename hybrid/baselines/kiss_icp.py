@@ -29,10 +29,10 @@ import numpy as np
 
 from hybrid.baselines.returns import strongest_returns
 from hybrid.data.radar import RadarScan
-from hybrid.errors import ConfigError, DataError
+from hybrid.errors import DataError
+from hybrid.extras import require_extra
 from hybrid.geometry import inverse, se3_exp, se3_log
 
-INSTALL_HINT = "pip install 'raci-hybrid[kiss]' (or pip install kiss-icp)"
 
 
 @dataclass(frozen=True)
@@ -61,13 +61,8 @@ class KissIcpConfig:
 
 def require_kiss_icp():
     """The ``kiss_icp`` package, or a one-line :class:`ConfigError` saying how to install it."""
-    try:
-        import kiss_icp.kiss_icp
-        import kiss_icp.config
-    except ImportError as err:
-        raise ConfigError(f"baseline:kiss-icp needs the kiss-icp package ({err}); "
-                          f"install it with: {INSTALL_HINT}") from err
-    return kiss_icp
+    return require_extra(("kiss_icp", "kiss_icp.kiss_icp", "kiss_icp.config"), "baseline:kiss-icp",
+                         "kiss", "kiss-icp")
 
 
 @dataclass(frozen=True, eq=False)

@@ -37,6 +37,7 @@ from hybrid.data.imu import ImuData, ImuFrame, read_imu_csv, to_body, write_imu_
 from hybrid.data.radar import RadarScan, encode_radar_png
 from hybrid.data.sequence import METADATA_FILE, BoreasSequence, radar_range_res_m
 from hybrid.errors import ConfigError, DataError
+from hybrid.extras import require_extra
 from hybrid.ros import messages as m
 from hybrid.ros.config import RosConfig
 
@@ -47,10 +48,7 @@ _ROS2_STORAGES = ("sqlite3", "mcap")
 
 
 def _rosbags():
-    try:
-        import rosbags  # noqa: F401
-    except ImportError as err:
-        raise ConfigError("ROS bags need the 'rosbags' package: pip install 'raci-hybrid[ros]'") from err
+    require_extra("rosbags", "ROS bags", "ros", "rosbags")
 
 
 def is_bag(path: str | Path) -> bool:
