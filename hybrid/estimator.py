@@ -72,6 +72,11 @@ from hybrid.pipeline.smoothing import initial_state, pose_frame_extrinsic
 
 log = logging.getLogger(__name__)
 
+# One network step's output: relative pose (6,) and covariance (6, 6) in network order, whether
+# the camera pair was valid, the attention masks {name: (D,)}.
+NetworkOutput = tuple[np.ndarray, np.ndarray, bool, dict[str, np.ndarray]]
+
+
 @dataclass(frozen=True)
 class EstimatorOptions:
     """Options of :class:`Estimator` (everything else comes from the checkpoint's config).
@@ -225,7 +230,8 @@ class Estimator:
     def __init__(self, checkpoint: str | Path | None, calib: Calibration,
                  T_w_b0: Optional[np.ndarray] = None, *, model: Optional[torch.nn.Module] = None,
                  config: Any = None, device: torch.device | str = "cpu",
-                 options: Optional[EstimatorOptions] = None, overrides: tuple[str, ...] = ()) -> None:
+                 options: Optional[EstimatorOptions] = None, overrides: tuple[str, ...] = (),
+                 network_outputs: Optional[dict[tuple[int, int], NetworkOutput]] = None) -> None:
         from hybrid.errors import ConfigError
 
         self.device = torch.device(device)
@@ -239,6 +245,10 @@ class Estimator:
         self.config = config
         self.data_cfg: DataConfig = config.data
         self.options = options if options is not None else EstimatorOptions()
+        # Outputs of an earlier pass over the same messages, by frame ``(t0_us, t1_us)``: the
+        # network's step depends on the messages alone (never on the graph), so a second graph
+        # over the same drive (an offline GNSS run) reuses them instead of running it again.
+        self._network_outputs = network_outputs
         self.calib = calib
         self.T_b_r = np.asarray(calib.T_applanix_radar, dtype=float)
         self._T_b_pose = pose_frame_extrinsic(calib, self.data_cfg)
@@ -531,10 +541,15 @@ class Estimator:
                             "dropped", fix.t_us, t0_us)
         return fixes
 
-    def _network(self, iv: _Interval, imu: ImuData
-                 ) -> tuple[np.ndarray, np.ndarray, bool, dict[str, np.ndarray]]:
+    def _network(self, iv: _Interval, imu: ImuData) -> NetworkOutput:
         """One ``RaciNet.step``: relative pose (6,), covariance (6, 6) (network order), whether
         the camera pair was valid, and the attention masks ``{name: (D,)}``."""
+        if self._network_outputs is not None:
+            try:
+                return self._network_outputs[(iv.t0_us, iv.t1_us)]
+            except KeyError:  # the recorded pass assembled other frames: a bug, not user input
+                raise RuntimeError(f"Estimator: no recorded network output for the frame "
+                                   f"[{iv.t0_us}, {iv.t1_us}] us") from None
         cfg = self.data_cfg
         h, w = cfg.camera_height, cfg.camera_width
         cam_valid = [False, False]

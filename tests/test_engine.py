@@ -6,6 +6,7 @@ IMU gap: ``hybrid simulate --fault ...``), an untrained seeded RaCI-Net, GTSAM I
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -285,3 +286,24 @@ def test_networks_and_baselines_share_the_checkpoints_graph(tmp_path, caplog):
     models = [_Model(str(ckpt), ("graph.learned_cov_scale=2",), None, "cpu"),
               _Model("baseline:radar-icp", ("graph.learned_cov_scale=2",), None, "cpu")]
     assert shared_graph(models)[0].learned_cov_scale == 2.0
+
+
+def test_gnss_replay_reusing_the_network_outputs_equals_running_it(fault_seq, loaded, offline):
+    """The incremental GNSS run replays the drive with the first pass's network outputs; a
+    replay that runs the network again gives the same poses and covariances."""
+    from hybrid.pipeline.replay import replay_sequence
+    from hybrid.pipeline.smoothing import GnssOptions, gnss_fixes
+
+    model, cfg = loaded
+    seq = BoreasSequence(fault_seq, cfg.data)
+    fixes = gnss_fixes(seq, GnssOptions())
+    T_w_b0 = pose_from_gnss(fixes)
+    reused = replay_sequence(seq, model, cfg, T_w_b0, gnss_fixes=fixes,
+                             network_outputs=offline.replay.rel).smoothed()
+    rerun = replay_sequence(seq, model, cfg, T_w_b0, gnss_fixes=fixes).smoothed()
+    dp, dr = _errors(reused.T_w_b, rerun.T_w_b)
+    assert dp <= POS_TOL_M and dr <= ROT_TOL_RAD
+    np.testing.assert_allclose(reused.cov_rot_trans, rerun.cov_rot_trans, rtol=1e-9, atol=1e-12)
+    with pytest.raises(RuntimeError, match="no recorded network output"):
+        replay_sequence(seq, model, cfg, T_w_b0, network_outputs=dataclasses.replace(
+            offline.replay.rel, frames=offline.replay.rel.frames[:-1], pose=offline.replay.rel.pose[:-1]))

@@ -131,7 +131,8 @@ def _push_all(est: Estimator, seq: BoreasSequence, msgs, imu, gnss_fixes: list[G
 
 def replay_sequence(seq: BoreasSequence, model, cfg, T_w_b0: np.ndarray,
                     gnss_fixes: list[GnssFix] = (), graph_cfg: GraphConfig | None = None,
-                    device="cpu", progress: bool = False) -> Replay:
+                    device="cpu", progress: bool = False,
+                    network_outputs: RelativePoses | None = None) -> Replay:
     """Push every message of ``seq`` into an :class:`Estimator` running ``model``.
 
     Args:
@@ -140,6 +141,8 @@ def replay_sequence(seq: BoreasSequence, model, cfg, T_w_b0: np.ndarray,
         T_w_b0: (4, 4) body pose of the first state.
         gnss_fixes: fixes to attach (empty: no GNSS).
         graph_cfg: graph settings (default ``cfg.graph``; the solver is always ISAM2 here).
+        network_outputs: the relative poses of an earlier replay of ``seq`` with the same model:
+            reused instead of running the network again (only the graph differs).
     Raises:
         DataError: no frame could be estimated; GraphError: the graph failed.
     """
@@ -148,7 +151,14 @@ def replay_sequence(seq: BoreasSequence, model, cfg, T_w_b0: np.ndarray,
         cfg = dataclasses.replace(cfg, graph=graph_cfg)
     opts = EstimatorOptions(use_gnss=bool(gnss_fixes), imu_gravity_included=imu.gravity_included,
                             gnss_lever_arm_m=tuple(cfg.graph.gnss_lever_arm_m))
-    est = Estimator(None, seq.calib, T_w_b0, model=model, config=cfg, device=device, options=opts)
+    recorded = None
+    if network_outputs is not None:
+        r = network_outputs
+        recorded = {(f.t0_us, f.t1_us): (r.pose[i], r.cov[i], bool(r.flags[i, 0] > 0.5),
+                                         {k: m[i] for k, m in r.masks.items()})
+                    for i, f in enumerate(r.frames)}
+    est = Estimator(None, seq.calib, T_w_b0, model=model, config=cfg, device=device, options=opts,
+                    network_outputs=recorded)
     uses_camera = bool(getattr(model.cfg, "use_camera", True))
     msgs = _messages(seq, uses_camera, list(gnss_fixes))
     bar = None
@@ -290,7 +300,7 @@ def estimate_sequence(seq: BoreasSequence, model, cfg, mode: str = "batch", use_
             res, secs = replay.smoothed(), replay.graph_seconds
         else:
             gr = replay_sequence(seq, model, cfg, T_w_b0, gnss_fixes=fx, graph_cfg=g,
-                                 device=device, progress=progress)
+                                 device=device, progress=progress, network_outputs=replay.rel)
             res, secs = gr.smoothed(), gr.graph_seconds
         traj = Trajectory(t_us=res.t_us, T_world_sensor=res.T_w_b @ T_b_r)
         runs[name] = RunEstimate(res, traj, T_w_b0, fx, secs)
