@@ -47,6 +47,10 @@ model:
   pose_prior: none                        # none (the paper) | imu | imu_radar: the head refines a
                                           # gyro rotation (+ radar inlier translation), network/prior.py
   pose_prior_refine_rotation: true        # false: the prior's (gyro) rotation is kept as it is
+  radar_prior_translation: votes          # imu_radar: votes (match consensus, network/inliers.py) |
+                                          # correlation (dense scan correlation at the gyro's yaw,
+                                          # network/radar_correlation.py; the shipped model's)
+  radar_correlation_max_shift_m: 12.0     # the largest translation per frame it searches [m]
   covariance: diag
   covariance_head_hidden_dim: 64
   log_var_min: -12.0
@@ -69,6 +73,8 @@ graph:  # factor graph (graphs/config.py GraphConfig; defaults shown)
   imu_max_gap_s: 0.05
   imu_gap_velocity_sigma_mps: 5.0
   prior_rot_sigma_rad: 1.0e-3
+  prior_tilt_sigma_rad: 0.1         # roll/pitch of the first state with the IMU (gravity observes
+                                    # them); null: prior_rot_sigma_rad (a surveyed start)
   prior_pos_sigma_m: 1.0e-2
   prior_vel_sigma_mps: 0.1
   prior_acc_bias_sigma_mps2: 0.1

@@ -67,6 +67,9 @@ class GraphConfig:
 
     # --- priors on the first state ---
     prior_rot_sigma_rad: float = 1.0e-3  # [rad] per axis
+    # [rad] roll and pitch of the first state with the IMU (gravity observes them); None: as
+    # prior_rot_sigma_rad (a surveyed start whose tilt is known)
+    prior_tilt_sigma_rad: Optional[float] = 0.1
     prior_pos_sigma_m: float = 1.0e-2  # [m] per axis
     prior_vel_sigma_mps: float = 0.1  # [m/s] per axis
     prior_acc_bias_sigma_mps2: float = 0.1  # [m/s^2] MEMS turn-on bias, BMI088 +-20 mg class
@@ -142,6 +145,8 @@ class GraphConfig:
         }
         if self.gnss_sigma_m is not None:
             positive["gnss_sigma_m"] = self.gnss_sigma_m
+        if self.prior_tilt_sigma_rad is not None:
+            positive["prior_tilt_sigma_rad"] = self.prior_tilt_sigma_rad
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"graph.{name}: expected a finite number > 0, got {value}")

@@ -38,9 +38,19 @@ def robust(model: gtsam.noiseModel.Base, kernel: RobustKernel, k: float) -> gtsa
     return gtsam.noiseModel.Robust.Create(m_est, model)
 
 
-def pose_prior_sigmas(cfg: GraphConfig) -> np.ndarray:
-    """(6,) prior sigmas ``[rot rad (3), trans m (3)]`` of the first pose."""
-    return np.r_[np.full(3, cfg.prior_rot_sigma_rad), np.full(3, cfg.prior_pos_sigma_m)]
+def pose_prior_sigmas(cfg: GraphConfig, use_imu: bool = True) -> np.ndarray:
+    """(6,) prior sigmas ``[rot rad (3), trans m (3)]`` of the first pose.
+
+    With the IMU, the rotations about the body's x and y axes (roll and pitch of the first state)
+    get ``graph.prior_tilt_sigma_rad``: a start pose that is not surveyed (identity, a GNSS fix)
+    says nothing about the vehicle's tilt, and holding it at the start pose's would put gravity
+    in the wrong direction for the whole drive (a 1° error is 0.17 m/s^2 of phantom acceleration);
+    the IMU observes the tilt through gravity. The heading and the position stay the gauge.
+    """
+    rot = np.full(3, cfg.prior_rot_sigma_rad)
+    if use_imu and cfg.prior_tilt_sigma_rad is not None:
+        rot[:2] = max(cfg.prior_tilt_sigma_rad, cfg.prior_rot_sigma_rad)
+    return np.r_[rot, np.full(3, cfg.prior_pos_sigma_m)]
 
 
 def bias_prior_sigmas(cfg: GraphConfig) -> np.ndarray:

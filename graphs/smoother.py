@@ -129,7 +129,7 @@ def _attach_gnss(graph: gtsam.NonlinearFactorGraph, fix: GnssFix, i: int, t_i_us
 
 def _add_first_state(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, init: InitialState,
                      cfg: GraphConfig, use_imu: bool) -> None:
-    factors.add_pose_prior(graph, 0, init.T_w_b, factors.pose_prior_sigmas(cfg))
+    factors.add_pose_prior(graph, 0, init.T_w_b, factors.pose_prior_sigmas(cfg, use_imu))
     values.insert(X(0), gtsam.Pose3(init.T_w_b))
     if use_imu:
         vel_sigma = cfg.prior_vel_sigma_mps if init.vel_sigma_mps is None else init.vel_sigma_mps

@@ -44,6 +44,18 @@ class PosePrior(str, enum.Enum):
     IMU_RADAR = "imu_radar"
 
 
+class RadarPriorTranslation(str, enum.Enum):
+    """Where the ``imu_radar`` prior takes its translation from.
+
+    ``votes``: the consensus of the keypoint matches at the gyro's yaw (``network.inliers``).
+    ``correlation``: the peak of the dense cross-correlation of the two scans at that yaw
+    (``network.radar_correlation``); the match fit's quality still goes to the heads.
+    """
+
+    VOTES = "votes"
+    CORRELATION = "correlation"
+
+
 class MissingCamera(str, enum.Enum):
     """What replaces the camera feature of a frame whose image pair is not valid."""
 
@@ -118,6 +130,8 @@ class ModelConfig:
     # With a prior: false keeps the prior's rotation (the integrated gyro) as it is and lets
     # the head refine only the translation.
     pose_prior_refine_rotation: bool = True
+    radar_prior_translation: RadarPriorTranslation = RadarPriorTranslation.VOTES
+    radar_correlation_max_shift_m: float = 12.0  # largest translation the correlation searches [m]
     covariance: CovarianceMode = CovarianceMode.DIAG
     covariance_head_hidden_dim: int = 64
     log_var_min: float = -12.0  # clamp of predicted log-variances [log m^2 / log rad^2]
@@ -128,7 +142,8 @@ class ModelConfig:
         # Accept plain strings when constructed directly (the YAML loader converts already).
         for name, enum_cls in (("fusion", FusionMode), ("covariance", CovarianceMode),
                                ("missing_camera", MissingCamera),
-                               ("pose_prior", PosePrior)):
+                               ("pose_prior", PosePrior),
+                               ("radar_prior_translation", RadarPriorTranslation)):
             value = getattr(self, name)
             if not isinstance(value, enum_cls):
                 try:
@@ -164,6 +179,8 @@ class ModelConfig:
             problems.append(f"pose_prior={self.pose_prior.value} needs use_imu (the gyro gives its rotation)")
         if self.pose_prior is PosePrior.IMU_RADAR and not self.use_radar:
             problems.append("pose_prior=imu_radar needs use_radar (the radar fit gives its translation)")
+        if not self.radar_correlation_max_shift_m > 0:
+            problems.append(f"radar_correlation_max_shift_m must be > 0, got {self.radar_correlation_max_shift_m}")
         if self.radar_res_m <= 0.0:
             problems.append(f"radar_res_m must be > 0 m/px, got {self.radar_res_m}")
         if self.radar_match_temperature <= 0.0:

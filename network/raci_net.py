@@ -22,12 +22,13 @@ import torch
 from torch import nn
 
 from network.camera_encoder import CameraEncoder
-from network.config import FusionMode, MissingCamera, ModelConfig, PosePrior
+from network.config import FusionMode, MissingCamera, ModelConfig, PosePrior, RadarPriorTranslation
 from network.fusion import N_FLAGS, ConcatFusion, SoftFusion, TwoStageAttentionFusion
 from network.heads import POSE_DIM, CovarianceHead, PoseHead
 from network.imu_encoder import IMU_CHANNELS, ImuEncoder
 from network.inliers import N_QUALITY, InlierClassifier, InlierFit
 from network.prior import gyro_rotation_prior
+from network.radar_correlation import MIN_RANGE_M, N_CORRELATION_QUALITY, CorrelationFit, correlation_translation
 from network.radar_encoder import RadarEncoder, RadarEncoding, ScanEncoding
 from network.shapes import check_floating, check_shape
 from network.temporal import TemporalLSTM, TemporalState
@@ -60,6 +61,8 @@ class FrameFeatures:
     radar: RadarEncoding | None
     camera_flow: torch.Tensor | None  # (B, W, 2, H/8, W/8)
     cache: StreamCache
+    # model.radar_prior_translation=correlation: the scans' shift at the gyro's yaw (B, W, ...)
+    radar_correlation: CorrelationFit | None = None
 
 
 @dataclass
@@ -135,7 +138,10 @@ class RaciNet(nn.Module):
             )
             dims["camera"] = cfg.camera_feature_dim
         self.prior = PosePrior(cfg.pose_prior)
-        self.n_quality = N_QUALITY if self.prior is PosePrior.IMU_RADAR else 0
+        self.correlate = (self.prior is PosePrior.IMU_RADAR
+                          and RadarPriorTranslation(cfg.radar_prior_translation) is RadarPriorTranslation.CORRELATION)
+        self.n_quality = ((N_QUALITY + (N_CORRELATION_QUALITY if self.correlate else 0))
+                          if self.prior is PosePrior.IMU_RADAR else 0)
         if self.prior is not PosePrior.NONE:
             # R_pose_body of the training data's calibration; a caller passes its own per call.
             self.register_buffer("R_pose_body", torch.eye(3))
@@ -213,9 +219,12 @@ class RaciNet(nn.Module):
         camera_valid: torch.Tensor | None = None,
         radar_valid: torch.Tensor | None = None,
         cache: StreamCache | None = None,
+        frame_dt_s: torch.Tensor | None = None,
+        R_pose_body: torch.Tensor | None = None,
     ) -> FrameFeatures:
         """Run the enabled encoders; each scan and image of the window is encoded once (the first
-        ones not at all when ``cache`` has them)."""
+        ones not at all when ``cache`` has them). With ``model.radar_prior_translation=correlation``
+        also the scans' correlation at the gyro's yaw (which needs ``frame_dt_s``)."""
         batch, n_frames, ref = self._window(radar, camera, imu)
         camera_valid = self._valid("camera_valid", camera_valid, batch, n_frames, ref)
         radar_valid = self._valid("radar_valid", radar_valid, batch, n_frames, ref)
@@ -238,7 +247,27 @@ class RaciNet(nn.Module):
             features["camera"] = torch.where(camera_ok[..., None], camera_feature, self.missing_camera)
             out_cache.camera_fmap, out_cache.camera_valid = last_fmap, camera_valid[:, -1]
         flags = torch.stack([camera_ok, radar_ok], dim=-1).to(ref.dtype)
-        return FrameFeatures(features=features, flags=flags, radar=radar_out, camera_flow=flow, cache=out_cache)
+        correlation = self._radar_correlation(radar, imu, frame_dt_s, R_pose_body) if self.correlate else None
+        return FrameFeatures(features=features, flags=flags, radar=radar_out, camera_flow=flow, cache=out_cache,
+                             radar_correlation=correlation)
+
+    def _gyro_prior(self, imu: torch.Tensor | None, frame_dt_s: torch.Tensor | None,
+                    R_pose_body: torch.Tensor | None) -> torch.Tensor:
+        """``[roll, pitch, yaw]`` ``(B, W, 3)`` of the integrated gyro in the pose frame."""
+        if frame_dt_s is None or imu is None:
+            raise ValueError(f"pose_prior={self.prior.value}: forward needs imu and frame_dt_s (B, W) [s]")
+        check_shape("frame_dt_s", frame_dt_s, tuple(imu.shape[:2]), "(B, W)")
+        return gyro_rotation_prior(imu, frame_dt_s.to(imu.dtype),
+                                   self.R_pose_body if R_pose_body is None else R_pose_body.to(imu.device))
+
+    def _radar_correlation(self, radar: torch.Tensor, imu: torch.Tensor | None, frame_dt_s: torch.Tensor | None,
+                           R_pose_body: torch.Tensor | None) -> CorrelationFit:
+        """The shift of each scan pair ``(B, W+1, 1, P, P)`` at the gyro's yaw (``network.radar_correlation``)."""
+        cfg = self.cfg
+        yaw = self._gyro_prior(imu, frame_dt_s, R_pose_body)[..., 2]
+        max_range = cfg.radar_max_range_m or 0.5 * cfg.radar_px * cfg.radar_res_m
+        return correlation_translation(radar[:, :-1, 0], radar[:, 1:, 0], yaw, cfg.radar_res_m, MIN_RANGE_M,
+                                       max_range, cfg.radar_correlation_max_shift_m)
 
     # ------------------------------------------------------------------ model
     def forward(
@@ -260,7 +289,7 @@ class RaciNet(nn.Module):
         ``(B, W)`` [s] (``network.prior.frame_dt_from_stamps``) and uses ``R_pose_body``
         ``(3, 3)`` or ``(B, 3, 3)`` (default: the stored buffer)."""
         # encoders (each scan / image once)
-        frames = self.encode_frames(radar, camera, imu, camera_valid, radar_valid, cache)
+        frames = self.encode_frames(radar, camera, imu, camera_valid, radar_valid, cache, frame_dt_s, R_pose_body)
         return self.predict(frames, imu, frame_dt_s, R_pose_body, state)
 
     def _pose_prior(self, frames: FrameFeatures, imu: torch.Tensor | None, frame_dt_s: torch.Tensor | None,
@@ -268,11 +297,7 @@ class RaciNet(nn.Module):
         """The prior pose ``(B, W, 6)`` (None without a prior) and the radar inlier fit."""
         if self.prior is PosePrior.NONE:
             return None, None
-        if frame_dt_s is None or imu is None:
-            raise ValueError(f"pose_prior={self.prior.value}: forward needs imu and frame_dt_s (B, W) [s]")
-        check_shape("frame_dt_s", frame_dt_s, tuple(imu.shape[:2]), "(B, W)")
-        rpy = gyro_rotation_prior(imu, frame_dt_s.to(imu.dtype),
-                                  self.R_pose_body if R_pose_body is None else R_pose_body.to(imu.device))
+        rpy = self._gyro_prior(imu, frame_dt_s, R_pose_body)
         t_mean = self.pose_head.pose_mean[:3].expand(*rpy.shape[:-1], 3)
         if self.prior is PosePrior.IMU:
             return torch.cat([t_mean, rpy], dim=-1), None
@@ -280,7 +305,14 @@ class RaciNet(nn.Module):
         fit = self.radar_inliers(radar.keypoints_m, radar.pseudo_m, radar.evidence, rpy[..., 2],
                                  radar.pose_aux[..., 2])
         radar_ok = frames.flags[..., 1:2] > 0.5
-        t_radar = torch.cat([fit.translation, t_mean[..., 2:]], dim=-1)
+        t_xy = fit.translation
+        if self.correlate:
+            if frames.radar_correlation is None:
+                raise ValueError("radar_prior_translation=correlation: the frames carry no radar correlation "
+                                 "(encode_frames needs imu and frame_dt_s)")
+            t_xy = frames.radar_correlation.translation
+            fit.quality = torch.cat([fit.quality, frames.radar_correlation.quality], dim=-1)
+        t_radar = torch.cat([t_xy, t_mean[..., 2:]], dim=-1)
         fit.quality = torch.where(radar_ok, fit.quality, torch.zeros_like(fit.quality))
         return torch.cat([torch.where(radar_ok, t_radar, t_mean), rpy], dim=-1), fit
 

@@ -180,9 +180,12 @@ def test_run_sequence_without_ground_truth_writes_trajectories(fault_seq, checkp
     for name in ("open_loop", "smoothed"):
         traj = read_boreas_odometry(out / "trajectories" / f"{name}_radar.txt")
         assert len(traj) == n_states and np.all(np.isfinite(traj.T_world_sensor))
-    # the first pose is the identity: the first radar pose is T_applanix_radar
-    first = read_boreas_odometry(out / "trajectories" / "smoothed_radar.txt").T_world_sensor[0]
-    np.testing.assert_allclose(first, BoreasSequence(bare).calib.T_applanix_radar, atol=1e-3)
+    # the first body pose is the identity in position and heading (the gauge); its roll and
+    # pitch are the graph's (gravity observes them, graph.prior_tilt_sigma_rad)
+    first_radar = read_boreas_odometry(out / "trajectories" / "smoothed_radar.txt").T_world_sensor[0]
+    first = first_radar @ np.linalg.inv(BoreasSequence(bare).calib.T_applanix_radar)
+    np.testing.assert_allclose(first[:3, 3], 0.0, atol=1e-3)
+    assert abs(np.arctan2(first[1, 0], first[0, 0])) < 1e-3
     assert (out / "config.yaml").read_text().count("graph:") == 1
     assert main(["inspect", str(bare)]) == 0
 

@@ -1,12 +1,13 @@
 """The shipped checkpoint (hybrid/assets/raci_default.pt) loads with this code and is the model
-its MODEL.md describes: radar + IMU RaCI-Net refining the imu_radar pose prior."""
+its MODEL.md describes: radar + IMU RaCI-Net refining the imu_radar pose prior (the gyro's
+rotation kept, the translation of the radar scans' correlation refined)."""
 from __future__ import annotations
 
 import torch
 
 from hybrid.checkpoint import load_model
 from hybrid.pipeline.run_sequence import DEFAULT_CHECKPOINT
-from network.config import FusionMode, PosePrior
+from network.config import FusionMode, PosePrior, RadarPriorTranslation
 
 
 def test_shipped_checkpoint_loads_and_is_the_prior_model():
@@ -14,6 +15,8 @@ def test_shipped_checkpoint_loads_and_is_the_prior_model():
     assert cfg.model.fusion is FusionMode.TWO_STAGE
     assert cfg.model.pose_prior is PosePrior.IMU_RADAR and cfg.model.radar_max_range_m == 68.0
     assert cfg.model.use_radar and cfg.model.use_imu and not cfg.model.use_camera
+    assert cfg.model.radar_prior_translation is RadarPriorTranslation.CORRELATION
+    assert not cfg.model.pose_prior_refine_rotation
     assert sum(p.numel() for p in model.parameters()) > 500_000
     assert ckpt.optimizer_state is None  # a file to ship, not to resume
     # the calibration's rotation of the simulated vehicle (radar z down, body z up)

@@ -27,6 +27,7 @@ from hybrid.pipeline.inference import _runs
 from hybrid.train.validation import sequence_entry, summarise
 from network.losses import raci_loss
 from network.prior import frame_dt_from_stamps
+from network.radar_correlation import CorrelationFit
 from network.radar_encoder import MatchEvidence, RadarEncoding
 from network.raci_net import FrameFeatures, RaciNet, StreamCache
 
@@ -66,8 +67,11 @@ class EncodedWindows:
             radar = RadarEncoding(feature=self.features["radar"], pose_aux=r["pose_aux"], keypoints_uv=empty,
                                   pseudo_uv=empty, keypoints_m=r["keypoints_m"], pseudo_m=r["pseudo_m"],
                                   match_weights=r["match_weights"], last_scan=None, evidence=evidence)
+        correlation = None
+        if "correlation_translation" in self.radar:
+            correlation = CorrelationFit(self.radar["correlation_translation"], self.radar["correlation_quality"])
         return FrameFeatures(features=self.features, flags=self.flags, radar=radar, camera_flow=None,
-                             cache=StreamCache(None, None, None, None))
+                             cache=StreamCache(None, None, None, None), radar_correlation=correlation)
 
     @staticmethod
     def concat(parts: list[EncodedWindows]) -> EncodedWindows:
@@ -86,16 +90,20 @@ class EncodedWindows:
 def encode_batch(model: RaciNet, batch: dict[str, Any], cache: StreamCache | None = None
                  ) -> tuple[EncodedWindows, StreamCache]:
     """Run the encoders on one collated batch."""
+    frame_dt_s = frame_dt_from_stamps(batch["t_us"])
     frames = model.encode_frames(batch["radar"], batch["camera"], batch["imu"], batch["camera_valid"],
-                                 batch["radar_valid"], cache)
+                                 batch["radar_valid"], cache, frame_dt_s, batch["R_pose_body"])
     radar: dict[str, torch.Tensor] = {}
     if frames.radar is not None:
         r = frames.radar
         radar = {"keypoints_m": r.keypoints_m, "pseudo_m": r.pseudo_m, "pose_aux": r.pose_aux,
                  "match_weights": r.match_weights}
         radar.update({f.name: getattr(r.evidence, f.name) for f in fields(MatchEvidence)})
+    if frames.radar_correlation is not None:
+        radar["correlation_translation"] = frames.radar_correlation.translation
+        radar["correlation_quality"] = frames.radar_correlation.quality
     enc = EncodedWindows(features=dict(frames.features), flags=frames.flags, imu=batch["imu"],
-                         frame_dt_s=frame_dt_from_stamps(batch["t_us"]), R_pose_body=batch["R_pose_body"],
+                         frame_dt_s=frame_dt_s, R_pose_body=batch["R_pose_body"],
                          target=batch["target"], radar=radar)
     return enc, frames.cache
 
@@ -147,7 +155,7 @@ def encode_sequence(model: RaciNet, path: Path, cfg: Config) -> EncodedSequence:
 
 def encoding_key(model: RaciNet, cfg: Config, train_paths: list[Path], val_paths: list[Path]) -> str:
     """What the cached encodings depend on: the encoders' weights, the data settings, the radar
-    range mask and the drives (sha256)."""
+    range mask, the correlation's search range (when the prior uses it) and the drives (sha256)."""
     import hashlib
     import json
 
@@ -164,6 +172,8 @@ def encoding_key(model: RaciNet, cfg: Config, train_paths: list[Path], val_paths
     meta = {"data": config_to_dict(cfg)["data"], "range": cfg.model.radar_max_range_m,
             "train": [str(p) for p in train_paths], "val": [str(p) for p in val_paths],
             "val_chunk": cfg.train.val_chunk}
+    if model.correlate:  # the encodings then carry the scans' correlation at the gyro's yaw
+        meta["radar_correlation_max_shift_m"] = cfg.model.radar_correlation_max_shift_m
     h.update(json.dumps(meta, sort_keys=True).encode())
     return h.hexdigest()
 

@@ -111,10 +111,11 @@ def test_batch_and_incremental_agree():
 
 
 def test_fixed_lag_smoother_tracks_the_full_one():
-    cfg = GraphConfig(fixed_lag_s=2.0)
+    # a surveyed start (drawn from the 1 mrad prior around the truth): its tilt is known
+    cfg = GraphConfig(fixed_lag_s=2.0, prior_tilt_sigma_rad=None)
     truth = make_truth(8.0, cfg, seed=31)
     init = perturbed_init(truth, cfg, seed=32)
-    full = IncrementalSmoother(GraphConfig(), GRAVITY_MPS2, init)
+    full = IncrementalSmoother(dataclasses.replace(cfg, fixed_lag_s=0.0), GRAVITY_MPS2, init)
     lag = IncrementalSmoother(cfg, GRAVITY_MPS2, init)
     for k in range(1, truth.t_us.size):
         a = full.add_state(int(truth.t_us[k]), truth.rel[k - 1], truth.imu)
@@ -278,3 +279,30 @@ def test_incremental_route_rejects_a_skipping_relative_pose():
     with pytest.raises(ValueError, match="relative poses must join consecutive states"):
         run_smoother(np.array([0, 250_000, 500_000]), rel, None, [], InitialState.make(0, np.eye(4)),
                      CFG, 0.0)
+
+
+def test_unknown_start_tilt_is_estimated_from_gravity():
+    """A start pose 2 degrees off in pitch (an identity start on a slope): held at the start
+    pose's tilt, gravity leaks 0.34 m/s^2 into the horizontal and the drive bends; with the
+    default tilt prior the IMU recovers the tilt and the drive is as good as from a surveyed
+    start."""
+    cfg = GraphConfig()
+    truth = make_truth(20.0, cfg, seed=41)
+    good = perturbed_init(truth, dataclasses.replace(cfg, prior_tilt_sigma_rad=None), seed=42)
+    tilt = np.eye(4)
+    tilt[:3, :3] = gtsam.Rot3.Ry(np.radians(2.0)).matrix()
+    init = dataclasses.replace(good, T_w_b=good.T_w_b @ tilt)
+    errors = {}
+    for name, sigma, start in (("surveyed", None, good), ("held", None, init),
+                               ("estimated", cfg.prior_tilt_sigma_rad, init)):
+        res = run_smoother(truth.t_us, truth.rel, truth.imu, [], start,
+                           dataclasses.replace(cfg, prior_tilt_sigma_rad=sigma), GRAVITY_MPS2)
+        # the position error after removing the (gauge) start offset
+        drift = (res.T_w_b[:, :3, 3] - res.T_w_b[0, :3, 3]) - (truth.T_w_b[:, :3, 3] - truth.T_w_b[0, :3, 3])
+        errors[name] = float(np.max(np.linalg.norm(drift, axis=1)))
+        if name == "estimated":
+            # the first state's tilt comes back to the truth's
+            assert np.max(np.abs(pose_errors(res.T_w_b[:1], truth.T_w_b[:1])[0, :2])) < np.radians(0.3)
+    # (the synthetic odometry drifts 3.6 m over the 20 s even from the surveyed start)
+    assert errors["estimated"] - errors["surveyed"] < 0.25, errors
+    assert errors["held"] - errors["surveyed"] > 0.75, errors

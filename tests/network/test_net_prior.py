@@ -139,9 +139,11 @@ def test_no_prior_model_keeps_the_paper_state_dict_keys():
     assert "R_pose_body" not in keys and not any(k.startswith("radar_inliers") for k in keys)
 
 
-def test_streaming_step_equals_window_with_prior():
+@pytest.mark.parametrize("translation", ["votes", "correlation"])
+def test_streaming_step_equals_window_with_prior(translation):
     torch.manual_seed(1)
-    net = RaciNet(ModelConfig(**TINY, pose_prior="imu_radar")).eval()
+    net = RaciNet(ModelConfig(**TINY, pose_prior="imu_radar", radar_prior_translation=translation,
+                              radar_max_range_m=30.0)).eval()
     for p in net.pose_head.mlp[-1].parameters():  # a trained-looking residual
         torch.nn.init.normal_(p, std=0.1)
     radar, camera, imu = _inputs(batch=1, n_frames=2)
@@ -149,7 +151,7 @@ def test_streaming_step_equals_window_with_prior():
     with torch.no_grad():
         full = net(radar, camera, imu, frame_dt_s=dt)
         s0 = net.step(radar[:, :2], camera[:, :2], imu[:, 0], frame_dt_s=dt[:, 0])
-        s1 = net.step(radar[:, 1:], camera[:, 1:], imu[:, 1], state=s0.state, frame_dt_s=dt[:, 1])
+        s1 = net.step(radar[:, 1:], camera[:, 1:], imu[:, 1], state=s0.state, cache=s0.cache, frame_dt_s=dt[:, 1])
     torch.testing.assert_close(torch.cat([s0.pose, s1.pose], 1), full.pose, atol=1e-5, rtol=1e-4)
 
 
