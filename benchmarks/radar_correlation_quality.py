@@ -26,13 +26,11 @@ from hybrid.data.dataset import FrameWindowDataset, collate  # noqa: E402
 from hybrid.errors import HybridError  # noqa: E402
 from hybrid.pipeline.run_sequence import DEFAULT_CHECKPOINT  # noqa: E402
 from network.prior import frame_dt_from_stamps, gyro_rotation_prior  # noqa: E402
-from network.radar_correlation import MIN_RANGE_M, correlation_translation  # noqa: E402
+from network.radar_correlation import model_correlation  # noqa: E402
 
 
 def measure(sequence: Path, cfg, frames: int) -> dict[str, np.ndarray | float]:
     ds = FrameWindowDataset([sequence], cfg.data, window=1, stride=1)
-    model = cfg.model
-    max_range = model.radar_max_range_m or 0.5 * model.radar_px * model.radar_res_m
     rows, seconds = [], 0.0
     for i in range(0, len(ds), max(1, len(ds) // frames)):
         b = collate([ds[i]])
@@ -40,8 +38,7 @@ def measure(sequence: Path, cfg, frames: int) -> dict[str, np.ndarray | float]:
             continue
         yaw = gyro_rotation_prior(b["imu"], frame_dt_from_stamps(b["t_us"]), b["R_pose_body"])[0, 0, 2]
         t0 = time.perf_counter()
-        fit = correlation_translation(b["radar"][0, 0, 0], b["radar"][0, 1, 0], yaw, model.radar_res_m,
-                                      MIN_RANGE_M, max_range, model.radar_correlation_max_shift_m)
+        fit = model_correlation(cfg.model, b["radar"][0, 0, 0], b["radar"][0, 1, 0], yaw)
         seconds += time.perf_counter() - t0
         target = b["target"][0, 0].numpy()
         rows.append(np.r_[fit.translation.numpy() - target[:2], np.degrees(yaw.item() - target[5]),

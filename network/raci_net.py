@@ -28,7 +28,7 @@ from network.heads import POSE_DIM, CovarianceHead, PoseHead
 from network.imu_encoder import IMU_CHANNELS, ImuEncoder
 from network.inliers import N_QUALITY, InlierClassifier, InlierFit
 from network.prior import gyro_rotation_prior
-from network.radar_correlation import MIN_RANGE_M, N_CORRELATION_QUALITY, CorrelationFit, correlation_translation
+from network.radar_correlation import N_CORRELATION_QUALITY, CorrelationFit, model_correlation
 from network.radar_encoder import RadarEncoder, RadarEncoding, ScanEncoding
 from network.shapes import check_floating, check_shape
 from network.temporal import TemporalLSTM, TemporalState
@@ -263,11 +263,8 @@ class RaciNet(nn.Module):
     def _radar_correlation(self, radar: torch.Tensor, imu: torch.Tensor | None, frame_dt_s: torch.Tensor | None,
                            R_pose_body: torch.Tensor | None) -> CorrelationFit:
         """The shift of each scan pair ``(B, W+1, 1, P, P)`` at the gyro's yaw (``network.radar_correlation``)."""
-        cfg = self.cfg
         yaw = self._gyro_prior(imu, frame_dt_s, R_pose_body)[..., 2]
-        max_range = cfg.radar_max_range_m or 0.5 * cfg.radar_px * cfg.radar_res_m
-        return correlation_translation(radar[:, :-1, 0], radar[:, 1:, 0], yaw, cfg.radar_res_m, MIN_RANGE_M,
-                                       max_range, cfg.radar_correlation_max_shift_m)
+        return model_correlation(self.cfg, radar[:, :-1, 0], radar[:, 1:, 0], yaw)
 
     # ------------------------------------------------------------------ model
     def forward(

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
+from network.config import ModelConfig
 from network.shapes import check_shape
 
 MIN_RANGE_M = 2.5  # the reader zeroes the first 2.5 m of every scan (Boreas convention)
@@ -156,3 +157,13 @@ def correlation_translation(scan_k: torch.Tensor, scan_k1: torch.Tensor, yaw: to
         quality = torch.stack([peak, ratio.clamp(max=10.0), (sigma_px * res_m).clamp(max=10.0)], dim=-1)
     return CorrelationFit(t.reshape(*lead, 2).to(scan_k.dtype),
                           quality.reshape(*lead, N_CORRELATION_QUALITY).to(scan_k.dtype))
+
+
+def model_correlation(cfg: ModelConfig, scan_k: torch.Tensor, scan_k1: torch.Tensor,
+                      yaw: torch.Tensor) -> CorrelationFit:
+    """:func:`correlation_translation` with a model's settings: its image resolution, the ring
+    from :data:`MIN_RANGE_M` to ``radar_max_range_m`` (0: half the image side) and
+    ``radar_correlation_max_shift_m``."""
+    max_range_m = cfg.radar_max_range_m or 0.5 * cfg.radar_px * cfg.radar_res_m
+    return correlation_translation(scan_k, scan_k1, yaw, cfg.radar_res_m, MIN_RANGE_M, max_range_m,
+                                   cfg.radar_correlation_max_shift_m)
