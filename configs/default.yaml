@@ -84,7 +84,7 @@ graph:  # factor graph (graphs/config.py GraphConfig; defaults shown)
   gnss_attach: interpolated         # interpolated | nearest_state
   gnss_max_offset_s: 0.05
   gnss_gate_chi2: 21.1              # innovation gate (chi-square, 3 dof); 0 = off
-  gnss_gate_max_consecutive: 5      # accept the next fix after this many rejections in a row
+  gnss_gate_max_consecutive: 3      # re-acquire after this many rejected fixes in a row agree on a drift
   robust_kernel: none               # none | huber | cauchy (on the learned factors)
   robust_k: 1.345
   learned_cov_scale: 1.0

@@ -87,14 +87,30 @@ class GraphConfig:
     # 1 deg/frame yaw bias the covariance does not know gave one good fix at d2 = 19.6), yet a
     # 50 m outlier of a 1.5 m receiver is at d2 ~ 1000 and a 10 m one at ~ 40.
     gnss_gate_chi2: float = 21.1
-    gnss_gate_max_consecutive: int = 5  # after this many rejections in a row, accept the next
+    # A drifted estimate is re-acquired when this many rejected fixes in a row agree with each
+    # other and with the odometry's motion, within 5 predicted sigmas (graphs/gnss_gate.py);
+    # 0: never. Rejections alone never re-acquire.
+    gnss_gate_max_consecutive: int = 3
 
     # --- learned (relative-pose) factors ---
+    # A scan matcher's errors have heavy tails (a 15 m error against a 3 cm sigma on one rain
+    # frame stalls Levenberg-Marquardt and poisons the GNSS gate): configs/default.yaml sets
+    # huber, beyond robust_k sigmas a residual's pull stops growing. The library default is
+    # the plain Gaussian, exact for a front end whose errors are Gaussian.
     robust_kernel: RobustKernel = RobustKernel.NONE
     robust_k: float = 1.345  # kernel width in sigmas (Huber 95 % efficiency)
     learned_cov_scale: float = 1.0  # multiplies each predicted covariance
     learned_sigma_floor_rot_rad: float = 0.0  # [rad] added in quadrature per rotation axis
     learned_sigma_floor_trans_m: float = 0.0  # [m] added in quadrature per translation axis
+    # A spinning radar scans a plane: it sees x, y and yaw, not z, roll or pitch, whatever
+    # sigma a network predicts there (its z errors run +3 cm per frame for seconds, and a
+    # centimetre sigma made the graph tilt the vehicle and bend the accelerometer bias to fit
+    # them). With the IMU in the graph, these axes of each planar relative pose
+    # (``RelativePoseMeasurement.planar``) are decoupled from the rest and get these sigmas, so
+    # that gravity and the IMU decide them; None keeps the front end's own. Per relative pose
+    # (one 0.25 s frame).
+    between_sigma_z_m: Optional[float] = 0.3  # [m]
+    between_sigma_tilt_rad: Optional[float] = 0.05  # [rad] roll and pitch
     # A network's frame errors are correlated in time (it misjudges the speed or the turn rate
     # for seconds in a row), which independent between factors cannot say: the smoother then
     # trusts the sum of many frames far too much. learned_error_correlation = c > 0 splits each
@@ -147,6 +163,10 @@ class GraphConfig:
             positive["gnss_sigma_m"] = self.gnss_sigma_m
         if self.prior_tilt_sigma_rad is not None:
             positive["prior_tilt_sigma_rad"] = self.prior_tilt_sigma_rad
+        if self.between_sigma_z_m is not None:
+            positive["between_sigma_z_m"] = self.between_sigma_z_m
+        if self.between_sigma_tilt_rad is not None:
+            positive["between_sigma_tilt_rad"] = self.between_sigma_tilt_rad
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"graph.{name}: expected a finite number > 0, got {value}")
@@ -171,9 +191,9 @@ class GraphConfig:
         for name in ("lm_max_iterations", "isam2_relinearize_skip"):
             if getattr(self, name) < 1:
                 raise ValueError(f"graph.{name}: expected an integer >= 1, got {getattr(self, name)}")
-        if self.gnss_gate_max_consecutive < 0:
-            raise ValueError(f"graph.gnss_gate_max_consecutive: expected an integer >= 0, "
-                             f"got {self.gnss_gate_max_consecutive}")
+        if self.gnss_gate_max_consecutive < 0 or self.gnss_gate_max_consecutive == 1:
+            raise ValueError(f"graph.gnss_gate_max_consecutive: expected 0 (never re-acquire) or an "
+                             f"integer >= 2 (fixes that agree), got {self.gnss_gate_max_consecutive}")
         if self.isam2_extra_updates < 0:
             raise ValueError(f"graph.isam2_extra_updates: expected an integer >= 0, "
                              f"got {self.isam2_extra_updates}")

@@ -58,10 +58,55 @@ def bias_prior_sigmas(cfg: GraphConfig) -> np.ndarray:
     return np.r_[np.full(3, cfg.prior_acc_bias_sigma_mps2), np.full(3, cfg.prior_gyro_bias_sigma_rps)]
 
 
-def learned_covariance(cov_rot_trans: np.ndarray, cfg: GraphConfig) -> np.ndarray:
-    """Apply the configured scale and sigma floors to a learned (6, 6) ``[rot, trans]`` covariance."""
+# A rotation the front end did not measure (``RelativePoseMeasurement.rotation_measured``): 1 rad
+# per frame carries no information next to the IMU factor's 1e-4 rad.
+UNMEASURED_SIGMA_ROT_RAD = 1.0
+# Tangent axes [rot x, rot y, rot z, trans x, trans y, trans z] of the body frame (Applanix:
+# x right, y forward, z up): a planar sensor does not see roll/pitch (rot x, rot y) and z.
+_TILT_AXES = (0, 1)
+_Z_AXIS = 5
+
+
+def decouple_axes(cov: np.ndarray, sigmas: dict[int, float]) -> np.ndarray:
+    """``cov`` (6, 6) with each axis of ``sigmas`` uncorrelated from the others and of that sigma.
+
+    The other axes keep their joint (marginal) covariance: the factor says exactly what it said
+    about them, and only ``sigmas`` about the rest.
+    """
+    out = np.array(cov, dtype=float)
+    for axis, sigma in sigmas.items():
+        out[axis, :] = 0.0
+        out[:, axis] = 0.0
+        out[axis, axis] = sigma * sigma
+    return out
+
+
+def scaled_covariance(cov_rot_trans: np.ndarray, cfg: GraphConfig) -> np.ndarray:
+    """A front end's (6, 6) ``[rot, trans]`` covariance with the configured scale and sigma floors."""
     floor = np.r_[np.full(3, cfg.learned_sigma_floor_rot_rad), np.full(3, cfg.learned_sigma_floor_trans_m)]
     return cfg.learned_cov_scale * np.asarray(cov_rot_trans, dtype=float) + np.diag(floor**2)
+
+
+def learned_covariance(cov_rot_trans: np.ndarray, cfg: GraphConfig, use_imu: bool = True,
+                       rotation_measured: bool = True, planar: bool = False) -> np.ndarray:
+    """The (6, 6) ``[rot, trans]`` covariance a relative pose enters the graph with.
+
+    :func:`scaled_covariance`; with the IMU in the graph, the axes a planar sensor does not see
+    (``graph.between_sigma_z_m``, ``between_sigma_tilt_rad``) and, when the front end did not
+    measure the rotation (it is the gyro's), all rotation axes are decoupled and loose, so that
+    each piece of information is counted once.
+    """
+    cov = scaled_covariance(cov_rot_trans, cfg)
+    if not use_imu:
+        return cov
+    loose: dict[int, float] = {}
+    if planar and cfg.between_sigma_tilt_rad is not None:
+        loose.update({a: cfg.between_sigma_tilt_rad for a in _TILT_AXES})
+    if planar and cfg.between_sigma_z_m is not None:
+        loose[_Z_AXIS] = cfg.between_sigma_z_m
+    if not rotation_measured:
+        loose.update({a: UNMEASURED_SIGMA_ROT_RAD for a in range(3)})
+    return decouple_axes(cov, loose) if loose else cov
 
 
 def add_pose_prior(graph: gtsam.NonlinearFactorGraph, k: int, T_w_b: np.ndarray,

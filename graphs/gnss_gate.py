@@ -9,12 +9,15 @@ Mahalanobis distance ``d2 = r^T S^-1 r`` is chi-square with 3 degrees of freedom
 Fixes with ``d2 > graph.gnss_gate_chi2`` are rejected.
 
 A gate trusts the predicted covariance. If the odometry drifts further than its covariance says
-(an over-confident network, a long outage), every fix would be rejected from then on. Two rules
-re-acquire the state: a rejected fix whose innovation agrees with that of the rejected fix just
-before it (``(r - r_prev)^T (R + R_prev)^-1 (r - r_prev) <= threshold``: the same offset twice is
-the estimate's drift, while outliers scatter) is accepted, and after
-``graph.gnss_gate_max_consecutive`` rejections in a row the next fix is accepted whatever its
-distance.
+(an over-confident front end, a long outage), every fix would be rejected from then on, so the
+gate re-acquires the estimate, but only on evidence of drift: ``graph.gnss_gate_max_consecutive``
+rejected fixes in a row that agree with each other *and* with the motion the odometry predicts
+(each innovation equals the previous one within the two fixes' noise,
+``(r - r_prev)^T (R + R_prev)^-1 (r - r_prev) <= threshold``: a drifted estimate is off by the
+same offset at every fix, while outliers scatter), with an offset the odometry could have drifted
+(``d2`` with the predicted covariance inflated :data:`DRIFT_INFLATION` times, i.e. within 5 of
+its sigmas). A number of rejections alone never re-acquires: a burst of outliers, however long,
+stays out, and so does a receiver that jumps far or walks away along the drive.
 
 Used by :class:`graphs.smoother.IncrementalSmoother` (the streaming estimator and the ISAM2
 pass that starts a batch solve) and by the batch smoother's posterior gate.
@@ -30,6 +33,11 @@ import numpy as np
 from graphs.types import GnssFix
 
 logger = logging.getLogger(__name__)
+
+# A drifted estimate is re-acquired while its offset is within sqrt(DRIFT_INFLATION) = 5 of the
+# predicted sigmas: a calibrated front end is not over-confident by more, while a multipath
+# burst tens of metres off, or a receiver walking away along the drive, is farther.
+DRIFT_INFLATION = 25.0
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -71,8 +79,9 @@ def innovation_d2(pos_pred: np.ndarray, cov_pred: np.ndarray, pos_fix: np.ndarra
 class GnssGate:
     """Chi-square gate with counters (one per smoother).
 
-    ``threshold``: reject ``d2 > threshold`` (0 disables the gate); ``max_consecutive``: accept
-    the fix after that many rejections in a row. ``rejected`` holds ``(t_us, d2)`` per rejection.
+    ``threshold``: reject ``d2 > threshold`` (0 disables the gate); ``max_consecutive``: the
+    number of agreeing rejected fixes in a row that re-acquire a drifted estimate (module
+    docstring; 0: never). ``rejected`` holds ``(t_us, d2)`` per rejection.
     """
 
     threshold: float
@@ -80,7 +89,7 @@ class GnssGate:
     checked: int = 0
     rejected: list[tuple[int, float]] = field(default_factory=list)
     reacquired: int = 0
-    _run: int = 0
+    _run: int = 0  # agreeing rejected fixes in a row, the current one included
     _last_rejected: Optional[tuple[np.ndarray, np.ndarray]] = None  # (innovation, fix sigma)
 
     @property
@@ -90,6 +99,13 @@ class GnssGate:
     @property
     def n_rejected(self) -> int:
         return len(self.rejected)
+
+    def _agrees_with_previous(self, innovation: np.ndarray, sigma: np.ndarray) -> bool:
+        if self._last_rejected is None:
+            return False
+        r_prev, sigma_prev = self._last_rejected
+        return innovation_d2(r_prev, np.zeros((3, 3)), innovation,
+                             np.sqrt(sigma**2 + sigma_prev**2)) <= self.threshold
 
     def test(self, fix: GnssFix, pos_pred: np.ndarray, cov_pred: np.ndarray,
              sigma_fix_m: Optional[np.ndarray] = None) -> bool:
@@ -103,19 +119,15 @@ class GnssGate:
             self._run, self._last_rejected = 0, None
             return True
         innovation = np.asarray(fix.pos_enu, dtype=float) - np.asarray(pos_pred, dtype=float)
-        agrees = False
-        if self._last_rejected is not None:  # the same offset as the previous rejected fix?
-            r_prev, sigma_prev = self._last_rejected
-            agrees = innovation_d2(r_prev, np.zeros((3, 3)), innovation,
-                                   np.sqrt(sigma**2 + sigma_prev**2)) <= self.threshold
-        if agrees or self._run >= self.max_consecutive:
-            logger.debug("GNSS fix at t=%d us (d2 %.3g) accepted: %s", fix.t_us, d2,
-                         "its offset repeats the previous rejected fix's" if agrees
-                         else f"{self.max_consecutive} rejections in a row")
+        self._run = self._run + 1 if self._agrees_with_previous(innovation, sigma) else 1
+        plausible = innovation_d2(pos_pred, DRIFT_INFLATION * np.asarray(cov_pred, dtype=float),
+                                  fix.pos_enu, sigma) <= self.threshold
+        if self.max_consecutive >= 2 and self._run >= self.max_consecutive and plausible:
+            logger.debug("GNSS fix at t=%d us (d2 %.3g) accepted: %d fixes in a row agree on the "
+                         "estimate's drift", fix.t_us, d2, self._run)
             self._run, self._last_rejected = 0, None
             self.reacquired += 1
             return True
-        self._run += 1
         self._last_rejected = (innovation, sigma)
         self.rejected.append((int(fix.t_us), d2))
         logger.debug("GNSS fix at t=%d us rejected: innovation d2 %.3g > %.3g", fix.t_us, d2,
@@ -127,7 +139,7 @@ class GnssGate:
         worst = max((d for _, d in self.rejected), default=float("nan"))
         return (f"GNSS innovation gate: {self.n_rejected} of {self.checked} fixes rejected "
                 f"(chi-square d2 > {self.threshold:.3g}, largest {worst:.3g}); "
-                f"{self.reacquired} accepted beyond the gate to re-acquire a drifted estimate")
+                f"{self.reacquired} accepted beyond the gate, where fixes in a row agreed on a drift")
 
     def log_summary(self) -> None:
         """Log :meth:`summary` once: a warning when fixes were rejected, else at debug level."""

@@ -173,15 +173,16 @@ class CorrelatedErrors:
     one whose predecessor has left a fixed-lag window, starts with the prior ``N(0, c S)``.
     """
 
-    def __init__(self, cfg: GraphConfig) -> None:
+    def __init__(self, cfg: GraphConfig, use_imu: bool = True) -> None:
         self.cfg = cfg
+        self.use_imu = use_imu
         self.last: Optional[tuple[int, int]] = None  # (state, t_us) of the latest E
         self.states: set[int] = set()
 
     def add(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, i: int, j: int, t_j_us: int,
             rel: RelativePoseMeasurement, max_link_s: float = math.inf) -> None:
         cfg, c = self.cfg, self.cfg.learned_error_correlation
-        cov = factors.learned_covariance(rel.cov_rot_trans, cfg)
+        cov = factors.learned_covariance(rel.cov_rot_trans, cfg, self.use_imu, rel.rotation_measured, rel.planar)
         factors.add_between_correlated(graph, i, j, rel.T_i_j, (1.0 - c) * cov, cfg.robust_kernel, cfg.robust_k)
         gap_s = math.inf if self.last is None else (t_j_us - self.last[1]) / US_PER_S
         if self.last is not None and gap_s <= max_link_s:
@@ -206,7 +207,7 @@ def _add_interval(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, i: in
     if rel is not None and errors is not None:
         errors.add(graph, values, i, j, t_j_us, rel, max_link_s)
     elif rel is not None:
-        factors.add_between(graph, i, j, rel.T_i_j, factors.learned_covariance(rel.cov_rot_trans, cfg),
+        factors.add_between(graph, i, j, rel.T_i_j, factors.learned_covariance(rel.cov_rot_trans, cfg, use_imu, rel.rotation_measured, rel.planar),
                             cfg.robust_kernel, cfg.robust_k)
     if use_imu:
         if pim is not None:
@@ -300,7 +301,7 @@ def build_graph(t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement], 
     params = make_preintegration_params(cfg, gravity_mps2) if use_imu else None
     graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
     _add_first_state(graph, values, init, cfg, use_imu)
-    errors = CorrelatedErrors(cfg) if cfg.learned_error_correlation > 0 else None
+    errors = CorrelatedErrors(cfg, use_imu) if cfg.learned_error_correlation > 0 else None
     T_w, vel_w, bias = init.T_w_b, init.vel_w, make_bias(init.bias)
     pos_w = [init.T_w_b[:3, 3]]
     vel_guess: list[np.ndarray] = [init.vel_w]
@@ -345,7 +346,7 @@ def build_graph(t_us: np.ndarray, rel_poses: Sequence[RelativePoseMeasurement], 
             values.insert(V(j), vel_guess[j])
             values.insert(B(j), make_bias(init.bias))
     for i, j, rel in skipping:
-        factors.add_between(graph, i, j, rel.T_i_j, factors.learned_covariance(rel.cov_rot_trans, cfg),
+        factors.add_between(graph, i, j, rel.T_i_j, factors.learned_covariance(rel.cov_rot_trans, cfg, use_imu, rel.rotation_measured, rel.planar),
                             cfg.robust_kernel, cfg.robust_k)
     for fix in gnss:
         if not t_us[0] <= fix.t_us <= t_us[-1]:
@@ -516,7 +517,7 @@ class IncrementalSmoother:
         self._vel: list[np.ndarray] = [init.vel_w]
         self._bias: list[np.ndarray] = [init.bias]
         self._cov: list[np.ndarray] = [np.full((6, 6), np.nan)]
-        self._errors = CorrelatedErrors(cfg) if cfg.learned_error_correlation > 0 else None
+        self._errors = CorrelatedErrors(cfg, self.use_imu) if cfg.learned_error_correlation > 0 else None
         self.gnss_gate = GnssGate(cfg.gnss_gate_chi2, cfg.gnss_gate_max_consecutive)
         self.gnss_accepted: list[GnssFix] = []  # the fixes in the graph, in order
         self.imu_bridged: list[tuple[int, int]] = []  # intervals without IMU data [us]

@@ -96,6 +96,12 @@ class RelativePoseMeasurement:
         cov_rot_trans: (6, 6) covariance of the error ``Log(T_i_j^-1 @ T_i_j_true)`` in GTSAM
             tangent order ``[rot rad, trans m]``, frame of body j.
         i, j: optional state indices; when ``None`` the smoother matches states by stamp.
+        rotation_measured: False when the rotation is not the front end's own measurement (a
+            network whose rotation is the integrated gyro's): with the IMU in the graph, the
+            factor then constrains the translation only, and the gyro is counted once.
+        planar: True for a planar sensor's measurement (a spinning radar sees x, y and yaw):
+            with the IMU in the graph, its z, roll and pitch are left to the IMU
+            (``graph.between_sigma_z_m``, ``graph.between_sigma_tilt_rad``).
     """
 
     t0_us: int
@@ -104,6 +110,8 @@ class RelativePoseMeasurement:
     cov_rot_trans: np.ndarray
     i: Optional[int] = None
     j: Optional[int] = None
+    rotation_measured: bool = True
+    planar: bool = False
 
     def __post_init__(self) -> None:
         if int(self.t1_us) <= int(self.t0_us):

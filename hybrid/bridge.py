@@ -103,7 +103,8 @@ def swap_blocks(cov: np.ndarray) -> np.ndarray:
 
 def network_to_measurement(pose_r: np.ndarray, cov_t_rpy_r: np.ndarray, T_b_r: np.ndarray,
                            t0_us: int, t1_us: int, i: Optional[int] = None,
-                           j: Optional[int] = None) -> RelativePoseMeasurement:
+                           j: Optional[int] = None, rotation_measured: bool = True,
+                           planar: bool = False) -> RelativePoseMeasurement:
     """Network output (radar frame, ``[t, rpy]``) -> body-frame GTSAM relative-pose measurement.
 
     Args:
@@ -111,6 +112,9 @@ def network_to_measurement(pose_r: np.ndarray, cov_t_rpy_r: np.ndarray, T_b_r: n
         cov_t_rpy_r: (6, 6) its covariance in the same order.
         T_b_r: (4, 4) extrinsic ``T_applanix_radar``.
         t0_us, t1_us: stamps of the two radar scans; i, j optional state indices.
+        rotation_measured: False when the network's rotation is the integrated gyro's
+            (:attr:`network.config.ModelConfig.rotation_from_gyro`).
+        planar: True when the network sees the radar's plane only (no camera).
     Raises:
         GraphError: wrong shapes, NaN, or a covariance that is not symmetric positive definite.
     """
@@ -121,7 +125,8 @@ def network_to_measurement(pose_r: np.ndarray, cov_t_rpy_r: np.ndarray, T_b_r: n
     Ad = adjoint(T_b_r)
     cov_b = Ad @ cov_r @ Ad.T
     try:
-        return RelativePoseMeasurement(int(t0_us), int(t1_us), T_b_b1, 0.5 * (cov_b + cov_b.T), i=i, j=j)
+        return RelativePoseMeasurement(int(t0_us), int(t1_us), T_b_b1, 0.5 * (cov_b + cov_b.T), i=i, j=j,
+                                       rotation_measured=bool(rotation_measured), planar=bool(planar))
     except ValueError as err:
         raise GraphError(f"bridge: network output for radar frames [{int(t0_us)}, {int(t1_us)}] us: "
                          f"{err}") from err

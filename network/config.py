@@ -137,6 +137,12 @@ class ModelConfig:
     log_var_min: float = -12.0  # clamp of predicted log-variances [log m^2 / log rad^2]
     log_var_max: float = 4.0
 
+    @property
+    def rotation_from_gyro(self) -> bool:
+        """Whether the predicted rotation is the integrated gyro's, unrefined: then it is not a
+        measurement of the radar's, and a factor graph that holds the IMU must not count it."""
+        return self.pose_prior is not PosePrior.NONE and not self.pose_prior_refine_rotation
+
     def __post_init__(self) -> None:
         problems: list[str] = []
         # Accept plain strings when constructed directly (the YAML loader converts already).

@@ -193,6 +193,17 @@ class _Model:
         save_relative_poses(path, rel, self.source())
         return rel
 
+    def measured(self) -> dict[str, bool]:
+        """What this front end measures (:class:`RelativePoses` ``rotation_measured``, ``planar``):
+        a network whose rotation is the gyro's measures the translation only, and without the
+        camera it sees the radar's plane; the scan matchers measure a planar pose."""
+        if self.model is not None:
+            return {"rotation_measured": not self.cfg.model.rotation_from_gyro,
+                    "planar": not self.cfg.model.use_camera}
+        if self.name in ("radar-icp", "kiss-icp"):
+            return {"rotation_measured": True, "planar": True}
+        return {"rotation_measured": True, "planar": False}
+
     def relative_poses(self, seq: BoreasSequence) -> RelativePoses:
         if self.name == "mean-motion" and self.model is None:
             from hybrid.data.frames import build_frames
@@ -223,7 +234,7 @@ def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str =
     seq = BoreasSequence(seq_path, model.cfg.data)
     if model.name == "imu":
         return _evaluate_imu_only(seq, model.cfg, traj_dir)
-    rel = model.cached_relative_poses(seq, cache_dir)
+    rel = dataclasses.replace(model.cached_relative_poses(seq, cache_dir), **model.measured())
     runs = {}
     start = None if initial_pose in (None, "gnss") else initial_pose
     if open_loop_only:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from graphs.config import GraphConfig, SolverKind
-from graphs.factors import learned_covariance
+from graphs.factors import scaled_covariance
 from graphs.smoother import InitialState, run_smoother
 from graphs.types import GnssFix, ImuSamples, RelativePoseMeasurement, SmootherResult
 from hybrid.bridge import network_to_measurement, swap_blocks
@@ -85,7 +85,7 @@ def initial_state(t_us: int, T_w_b0: np.ndarray, first: RelativePoseMeasurement,
     """
     dt_s = (first.t1_us - first.t0_us) / US_PER_S
     vel0 = T_w_b0[:3, :3] @ first.T_i_j[:3, 3] / dt_s
-    cov_trans = learned_covariance(first.cov_rot_trans, graph_cfg)[3:, 3:]
+    cov_trans = scaled_covariance(first.cov_rot_trans, graph_cfg)[3:, 3:]
     sigma = float(np.sqrt(np.max(np.linalg.eigvalsh(cov_trans)) / dt_s**2 + graph_cfg.prior_vel_sigma_mps**2))
     return InitialState.make(int(t_us), T_w_b0, vel0, vel_sigma_mps=min(sigma, MAX_INITIAL_VEL_SIGMA_MPS))
 
@@ -96,7 +96,8 @@ def body_measurements(rel: RelativePoses, sequence: BoreasSequence, data_cfg: Da
     T_b_r = pose_frame_extrinsic(sequence.calib, data_cfg)
     out = []
     for k, f in enumerate(rel.frames):
-        out.append(network_to_measurement(rel.pose[k], rel.cov[k], T_b_r, f.t0_us, f.t1_us))
+        out.append(network_to_measurement(rel.pose[k], rel.cov[k], T_b_r, f.t0_us, f.t1_us,
+                                          rotation_measured=rel.rotation_measured, planar=rel.planar))
     return out
 
 
@@ -236,7 +237,7 @@ def _frame_errors(rel: RelativePoses, graph_cfg: GraphConfig) -> tuple[np.ndarra
     target = np.stack([f.target for f in rel.frames])
     err = np.asarray(rel.pose, dtype=float) - target
     err[:, 3:] = (err[:, 3:] + np.pi) % (2 * np.pi) - np.pi
-    covs = np.array([swap_blocks(learned_covariance(swap_blocks(cov), graph_cfg))
+    covs = np.array([swap_blocks(scaled_covariance(swap_blocks(cov), graph_cfg))
                      for cov in np.asarray(rel.cov, dtype=float)])
     return err, covs
 

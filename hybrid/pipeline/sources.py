@@ -21,7 +21,9 @@ class RelativePoses:
 
     pose ``(N, 6)`` ``[x, y, z, roll, pitch, yaw]`` [m, rad] of ``T_k_k1``; cov ``(N, 6, 6)`` in
     that order; masks ``{name: (N, D)}`` (network only); flags ``(N, 2)`` ``[camera, radar]``
-    validity (network only).
+    validity (network only). What the front end measured: ``rotation_measured`` (False: the
+    rotation is the integrated gyro's) and ``planar`` (a radar alone: no z, roll or pitch); the
+    factor graph leaves what was not measured to the IMU (:func:`graphs.factors.learned_covariance`).
     """
 
     frames: list[EstimationFrame]
@@ -29,6 +31,8 @@ class RelativePoses:
     cov: np.ndarray
     masks: dict[str, np.ndarray]
     flags: np.ndarray | None = None
+    rotation_measured: bool = True
+    planar: bool = False
 
 
 def perturbed_ground_truth(frames: list[EstimationFrame], sigmas_t_r: np.ndarray,

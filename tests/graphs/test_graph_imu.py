@@ -36,6 +36,20 @@ def test_integrated_time_is_exactly_the_interval():
     assert gtsam.Rot3.Logmap(pim.deltaRij())[2] == pytest.approx(0.025, abs=1e-12)
 
 
+def test_a_ramping_rate_integrates_without_the_hold_lag():
+    # omega_z(t) = a t sampled at 200 Hz: the exact yaw over [t0, t1] is a (t1^2 - t0^2) / 2.
+    # Holding each sample over the next period would lose a (t1 - t0) dt / 2 (here 1.25e-3 rad).
+    a = 2.0  # [rad/s^2]
+    t = np.arange(0, 400_000, 5000, dtype=np.int64)
+    omega = np.zeros((t.size, 3))
+    omega[:, 2] = a * t / 1e6
+    samples = ImuSamples(t, np.tile([0.0, 0.0, GRAVITY_MPS2], (t.size, 1)), omega)
+    t0, t1 = 12_345, 262_345
+    pim = preintegrate(samples, t0, t1, np.zeros(6), make_preintegration_params(CFG, GRAVITY_MPS2))
+    exact = a * ((t1 / 1e6) ** 2 - (t0 / 1e6) ** 2) / 2
+    assert gtsam.Rot3.Logmap(pim.deltaRij())[2] == pytest.approx(exact, abs=1e-9)
+
+
 def test_stationary_level_imu_with_gravity_stays_put():
     t = np.arange(0, 5_000_001, 5000, dtype=np.int64)
     pim = preintegrate(_samples(t, [0, 0, GRAVITY_MPS2], [0, 0, 0]), 0, 5_000_000, np.zeros(6),

@@ -1,0 +1,123 @@
+"""Rotation between two radar scans from their Fourier magnitudes (Fourier-Mellin).
+
+A translation changes only the phase of an image's Fourier transform, a rotation turns its
+magnitude by the same angle: ``J(p) = I(R^T p + t)`` gives ``|F_J|(k) = |F_I|(R^T k)``. Resampled
+on a polar grid of frequencies, the two magnitude spectra differ by a shift along the angle, which
+a circular cross-correlation over the angle finds whatever the translation is (Reddy &
+Chatterji 1996; on radar, Checchin et al. 2010). It is a measurement of the radar's own, with no
+gyro in it, which is what lets the factor graph estimate the gyro's bias.
+
+The images are the correlation's foreground (``network.radar_correlation``): returns above the
+noise floor, masked to the ring of valid ranges with cosine tapers. The ring is symmetric under
+rotation, so the mask itself adds nothing that could pull the angle.
+
+The cartesian grid does: its pixels and its interpolation are fixed to the sensor, and their
+footprint in the spectrum pulls the angle towards zero. So the scan k+1 is first turned by a
+reference yaw (the integrated gyro's), and the spectrum measures only the small residual ``δ``,
+whose pull is a small fraction of ``δ`` itself. The measurement is ``yaw_ref + δ``; a gyro error
+of ``e`` reaches it as ``(1 - g) e`` with ``g`` the grid's gain near zero, which
+``benchmarks/radar_rotation_quality.py`` measures.
+
+Nothing here has weights or a gradient.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+from network.radar_correlation import MIN_RANGE_M, _foreground, _parabola, ring_window, rotate_image
+from network.shapes import check_shape
+
+N_ANGLES = 720  # polar bins over [0, pi) (the magnitude of a real image's spectrum is symmetric)
+N_RADII = 64
+PAD = 2  # zero padding of the FFT: the spectrum sampled finely enough to turn it smoothly
+BAND = (0.04, 0.35)  # frequency band [cycles/px]: above the blobs' DC, below the speckle and aliasing
+MAX_RESIDUAL_RAD = math.radians(3.0)  # largest residual to the reference yaw that is searched
+_EPS = 1e-9
+
+
+@dataclass
+class RotationFit:
+    """Per frame: ``yaw`` ``(...)`` [rad] of ``T_k_k1`` and ``sharpness`` ``(...)``: the correlation
+    peak's normalised height (1: identical spectra; near 0: no structure to turn)."""
+
+    yaw: torch.Tensor
+    sharpness: torch.Tensor
+
+
+def _polar_grid(px: int, device: torch.device | None) -> torch.Tensor:
+    """``(1, R, A, 2)`` sample points of the centred spectrum for ``grid_sample`` (col, row)."""
+    theta = torch.arange(N_ANGLES, dtype=torch.float32, device=device) * (math.pi / N_ANGLES)
+    rho = torch.linspace(BAND[0], BAND[1], N_RADII, dtype=torch.float32, device=device)
+    # frequency (cycles/px) -> index offset from the centre -> [-1, 1] with align_corners=True
+    scale = rho[:, None] * px / ((px - 1) / 2.0)
+    col = scale * torch.cos(theta)[None, :]
+    row = scale * torch.sin(theta)[None, :]
+    # the centred spectrum has its zero at index px // 2, not at the middle (px - 1) / 2
+    off = (px // 2 - (px - 1) / 2.0) / ((px - 1) / 2.0)
+    return torch.stack([col + off, row + off], dim=-1)[None]
+
+
+def _polar_spectrum(image: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
+    """``(B, P, P)`` image -> ``(B, R, A)`` log magnitude spectrum on the polar grid, zero-mean
+    per radius (each ring of frequencies votes by its pattern, not its energy)."""
+    n = PAD * image.shape[-1]
+    mag = torch.fft.fftshift(torch.fft.fft2(image, s=(n, n)).abs(), dim=(-2, -1))
+    polar = F.grid_sample(torch.log1p(mag)[:, None], grid.expand(image.shape[0], -1, -1, -1),
+                          mode="bilinear", padding_mode="zeros", align_corners=True)[:, 0]
+    polar = polar - polar.mean(-1, keepdim=True)
+    return polar / polar.square().sum(-1, keepdim=True).sqrt().clamp_min(_EPS)
+
+
+def spectral_rotation(scan_k: torch.Tensor, scan_k1: torch.Tensor, yaw_ref: torch.Tensor,
+                      res_m: float, min_range_m: float, max_range_m: float) -> RotationFit:
+    """Yaw of ``T_k_k1`` [rad] from cartesian radar images, searched around ``yaw_ref``.
+
+    Args:
+        scan_k, scan_k1: ``(..., P, P)`` cartesian power images of scans k and k+1.
+        yaw_ref: ``(...)`` reference yaw of ``T_k_k1`` [rad] (radar frame, about z down); the
+            result is independent of it up to the grid's small pull (module docstring).
+        res_m: image resolution [m/px].
+        min_range_m, max_range_m: ring of ranges with returns [m].
+    Returns:
+        :class:`RotationFit` with ``(...)`` tensors, computed without gradient in float32.
+    """
+    px = scan_k.shape[-1]
+    check_shape("scan_k", scan_k, (None,) * (scan_k.dim() - 2) + (px, px), "(..., P, P)")
+    check_shape("scan_k1", scan_k1, tuple(scan_k.shape), "like scan_k")
+    check_shape("yaw_ref", yaw_ref, tuple(scan_k.shape[:-2]), "(...)")
+    lead = scan_k.shape[:-2]
+    with torch.no_grad():
+        a = scan_k.reshape(-1, px, px).float()
+        ref = yaw_ref.reshape(-1).float()
+        b = rotate_image(scan_k1.reshape(-1, px, px).float(), ref)
+        window = ring_window(px, res_m, min_range_m, max_range_m, device=a.device)
+        a, b = _foreground(a, window), _foreground(b, window)
+        grid = _polar_grid(PAD * px, a.device)
+        pa, pb = _polar_spectrum(a, grid), _polar_spectrum(b, grid)
+        # circular correlation over the angle, summed over the radii: c[s] = Σ pa(θ + s) pb(θ)
+        corr = torch.fft.irfft(torch.fft.rfft(pa, dim=-1) * torch.fft.rfft(pb, dim=-1).conj(),
+                               n=N_ANGLES, dim=-1).sum(-2) / N_RADII
+        reach = int(math.ceil(MAX_RESIDUAL_RAD / (math.pi / N_ANGLES)))
+        near = torch.cat([corr[:, -reach - 1:], corr[:, :reach + 2]], dim=-1)  # shifts -reach-1 .. reach+1
+        inner = near[:, 1:-1]
+        peak, arg = inner.max(dim=-1)
+        rows = torch.arange(near.shape[0], device=near.device)
+        offset, _ = _parabola(near[rows, arg], peak, near[rows, arg + 2])
+        shift = (arg - reach).float() + offset  # in angle bins
+        # |F| of b turned by +δ in the image is |F| of a: the spectrum's angle runs against the
+        # image's yaw (rows grow along -x), so the residual is +shift bins
+        delta = shift * (math.pi / N_ANGLES)
+        yaw = ref + delta
+    return RotationFit(yaw.reshape(lead).to(scan_k.dtype), peak.reshape(lead).to(scan_k.dtype))
+
+
+def model_rotation(radar_px: int, radar_res_m: float, radar_max_range_m: float, scan_k: torch.Tensor,
+                   scan_k1: torch.Tensor, yaw_ref: torch.Tensor) -> RotationFit:
+    """:func:`spectral_rotation` over the ring the correlation uses (``MIN_RANGE_M`` to
+    ``radar_max_range_m``; 0: half the image side)."""
+    max_range_m = radar_max_range_m or 0.5 * radar_px * radar_res_m
+    return spectral_rotation(scan_k, scan_k1, yaw_ref, radar_res_m, MIN_RANGE_M, max_range_m)
