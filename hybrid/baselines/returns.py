@@ -2,7 +2,7 @@
 
 For each valid azimuth ``a`` the ``k`` strongest range bins ``b`` inside the range gate whose
 power is at least ``min_power`` become points ``(r cos a, r sin a)`` in the radar frame, with
-``r = b * res + RADAR_RANGE_OFFSET_M`` (the cartesian convention of ARCHITECTURE.md); each point
+``r = b * res + scan.range_offset_m`` (the cartesian convention of ARCHITECTURE.md); each point
 keeps its azimuth's time offset from the scan stamp, so a registration can undo the motion
 during the sweep.
 """
@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybrid.constants import RADAR_RANGE_OFFSET_M, US_PER_S
+from hybrid.constants import US_PER_S
 from hybrid.data.radar import RadarScan
 from hybrid.errors import DataError
 
@@ -39,7 +39,7 @@ def strongest_returns(scan: RadarScan, k: int, min_power: int, min_range_m: floa
     if power.ndim != 2 or power.shape[1] == 0:
         raise DataError(f"radar scan t={scan.t_us} us: power must be (A, R) with R > 0, got {power.shape}")
     A, R = power.shape
-    ranges = np.arange(R) * scan.range_res_m + RADAR_RANGE_OFFSET_M
+    ranges = np.arange(R) * scan.range_res_m + scan.range_offset_m
     p = power.astype(np.int16)
     p[:, (ranges < min_range_m) | (ranges > max_range_m)] = -1  # outside the gate: never kept
     p[~np.asarray(scan.valid)] = -1

@@ -7,7 +7,8 @@ PNG layout (DESIGN §4), one grayscale row per azimuth, ``A`` rows, ``11 + R`` c
 * column 10: valid flag (255 valid, 0 invalid),
 * columns 11..: power as uint8 (power = value / 255).
 
-Range of bin ``b`` [m] = ``b * range_res_m + RADAR_RANGE_OFFSET_M``. The scan stamp is the stamp of
+Range of bin ``b`` [m] = ``b * range_res_m + range_offset_m`` (Boreas: ``RADAR_RANGE_OFFSET_M``;
+the readers of other layouts, :mod:`hybrid.data.layouts`, set their dataset's). The scan stamp is the stamp of
 azimuth ``floor(A / 2) - 1`` (azimuth 199 of 400). The range resolution is not stored in the PNG:
 it comes from the sequence (``metadata.yaml`` or Boreas's date rule, see
 :func:`hybrid.data.sequence.radar_range_res_m`).
@@ -55,6 +56,7 @@ class RadarScan:
         valid: (A,) bool, azimuth carries data.
         power: (A, R) uint8 return power, 255 = full scale.
         range_res_m: range bin size [m].
+        range_offset_m: range of bin 0 [m] (Boreas -0.31 m; the Oxford SDK's bin centres +res/2).
     """
 
     t_us: int
@@ -63,6 +65,7 @@ class RadarScan:
     valid: np.ndarray
     power: np.ndarray
     range_res_m: float
+    range_offset_m: float = RADAR_RANGE_OFFSET_M
 
     def __post_init__(self) -> None:
         power = np.asarray(self.power)
@@ -103,7 +106,7 @@ class RadarScan:
     @property
     def ranges_m(self) -> np.ndarray:
         """(R,) float64 range of each bin [m]."""
-        return np.arange(self.num_bins) * self.range_res_m + RADAR_RANGE_OFFSET_M
+        return np.arange(self.num_bins) * self.range_res_m + self.range_offset_m
 
 
 # --- PNG codec ------------------------------------------------------------------------------
@@ -186,8 +189,8 @@ def radar_scan_pixels(scan: RadarScan) -> np.ndarray:
 # --- polar -> cartesian ---------------------------------------------------------------------
 
 @functools.lru_cache(maxsize=16)
-def _cartesian_geometry(num_bins: int, range_res_m: float, cart_px: int,
-                        cart_res_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+def _cartesian_geometry(num_bins: int, range_res_m: float, cart_px: int, cart_res_m: float,
+                        range_offset_m: float = RADAR_RANGE_OFFSET_M) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """Per output pixel (each (P, P) float32): fractional range bin, azimuth in encoder counts
     [0, 5600), and zeros (the row coordinate of the lookup table in :func:`_azimuth_map`); plus
     the number of leading range bins the image reads."""
@@ -197,7 +200,7 @@ def _cartesian_geometry(num_bins: int, range_res_m: float, cart_px: int,
     y_m = (idx - centre)[None, :] * cart_res_m  # column j -> right
     range_m = np.hypot(x_m, y_m)
     angle_counts = np.mod(np.arctan2(y_m, x_m), _TWO_PI) * (RADAR_ENCODER_SIZE / _TWO_PI)
-    bin_f = ((range_m - RADAR_RANGE_OFFSET_M) / range_res_m).astype(np.float32)
+    bin_f = ((range_m - range_offset_m) / range_res_m).astype(np.float32)
     bin_f[bin_f > num_bins - 1] = -1.0  # beyond the last bin: outside (border value 0)
     used_bins = min(num_bins, int(np.ceil(float(bin_f.max()))) + 2)
     arrays = (bin_f, np.mod(angle_counts, RADAR_ENCODER_SIZE).astype(np.float32),
@@ -258,7 +261,7 @@ def polar_to_cartesian(scan: RadarScan, cart_px: int, cart_res_m: float,
                         f"{cart_px}, {cart_res_m}")
     num_az, num_bins = scan.power.shape
     bin_f, _, _, used_bins = _cartesian_geometry(num_bins, float(scan.range_res_m), int(cart_px),
-                                                 float(cart_res_m))
+                                                 float(cart_res_m), float(scan.range_offset_m))
     row_f, order = _azimuth_map(scan.encoder.tobytes(), int(cart_px), float(cart_res_m), num_bins,
                                 float(scan.range_res_m))
     # Only the bins the image reaches are converted (a 640 px image at 0.2384 m/px needs ~54 %).
