@@ -97,13 +97,17 @@ def _print_json(obj) -> None:
 # --- subcommands: each unpacks its arguments into one library call ---------------------------
 
 def cmd_inspect(args: argparse.Namespace) -> int:
-    from hybrid.inspect import format_inspect, inspect_sequence
+    from hybrid.inspect import (format_inspect, format_radar_folder, inspect_radar_folder,
+                                inspect_sequence, is_boreas_sequence)
 
-    report = inspect_sequence(args.sequence, _load_cfg(args).data)
+    if args.layout is None and is_boreas_sequence(args.sequence):
+        report, fmt = inspect_sequence(args.sequence, _load_cfg(args).data), format_inspect
+    else:  # a real-radar recording of any layout (hybrid/data/layouts)
+        report, fmt = inspect_radar_folder(args.sequence, args.layout), format_radar_folder
     if args.json:
         _print_json(report)
     else:
-        print(format_inspect(report))
+        print(fmt(report))
     return 0
 
 
@@ -252,10 +256,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    p = sub.add_parser("inspect", help="counts, rates, gaps and weather of a Boreas sequence",
+    p = sub.add_parser("inspect", help="counts, rates, gaps and weather of a sequence; layout, "
+                                       "bins and rate of a real radar recording",
                        description="Summarise a Boreas-layout sequence: counts and rates per "
-                                   "sensor, duration, path length, gaps and weather.")
-    p.add_argument("sequence", type=Path, help="sequence folder (boreas-YYYY-MM-DD-HH-MM)")
+                                   "sensor, duration, path length, gaps and weather. Any other "
+                                   "folder is read as a real radar recording (Boreas, Oxford, "
+                                   "MulRan or RADIATE layout, detected): layout, bins, bin size, "
+                                   "scan count, rate, duration.")
+    p.add_argument("sequence", type=Path, help="sequence folder (boreas-YYYY-MM-DD-HH-MM) or "
+                                               "radar recording folder")
+    p.add_argument("--layout", choices=("boreas", "oxford", "mulran", "radiate"), default=None,
+                   help="read DIR as this radar layout (only where detection cannot decide)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     _add_config_args(p)
     p.set_defaults(func=cmd_inspect)

@@ -90,3 +90,55 @@ def format_inspect(report: dict[str, Any]) -> str:
         lines.append(f"{name:<22}{s['count']:>8}{rate:>11}{s['duration_s']:>10.1f}"
                      f"{len(s['gaps']):>6}  {longest_txt}")
     return "\n".join(lines)
+
+
+def is_boreas_sequence(path: str | Path) -> bool:
+    """A full Boreas sequence folder (``applanix/``, ``calib/``, ``radar/``): what
+    :func:`inspect_sequence` reads; other folders go to the real-radar layouts."""
+    from hybrid.data.sequence import REQUIRED_DIRS
+
+    return all((Path(path) / sub).is_dir() for sub in REQUIRED_DIRS)
+
+
+def inspect_radar_folder(path: str | Path, layout: str | None = None) -> dict[str, Any]:
+    """Summarise a real-radar folder of any layout of :mod:`hybrid.data.layouts`: the layout
+    (detected unless given), scans, bins, bin size, rate, duration, ground truth.
+
+    Raises:
+        DataError: one line: no layout matches (what each misses), several do, or a file is bad.
+    """
+    from hybrid.data.layouts import open_recording
+
+    rec = open_recording(path, layout)
+    stream = _stream(rec.stamps_us, None)
+    return {
+        "path": str(rec.root),
+        "layout": rec.layout,
+        "variant": rec.variant,
+        "scans": len(rec),
+        "azimuths": rec.num_azimuths,
+        "range_bins": rec.num_bins,
+        "range_res_m": rec.range_res_m,
+        "range_offset_m": rec.range_offset_m,
+        "max_range_m": rec.range_offset_m + rec.num_bins * rec.range_res_m,
+        "rate_hz": stream["rate_hz"],
+        "duration_s": stream["duration_s"],
+        "t_first_us": stream["t_first_us"],
+        "t_last_us": stream["t_last_us"],
+        "ground_truth": None if rec.ground_truth is None else str(rec.ground_truth),
+        "notes": list(rec.notes),
+    }
+
+
+def format_radar_folder(report: dict[str, Any]) -> str:
+    """Text table of an :func:`inspect_radar_folder` report."""
+    rate = "-" if report["rate_hz"] is None else f"{report['rate_hz']:.2f} Hz"
+    return "\n".join([
+        f"layout     {report['layout']} ({report['variant']})",
+        f"scans      {report['scans']} x {report['azimuths']} azimuths",
+        f"bins       {report['range_bins']} of {report['range_res_m']:.5f} m "
+        f"(to {report['max_range_m']:.1f} m)",
+        f"rate       {rate}",
+        f"duration   {report['duration_s']:.2f} s",
+        f"truth      {report['ground_truth'] or 'none'}",
+    ] + [f"note       {n}" for n in report["notes"]])
