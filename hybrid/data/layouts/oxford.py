@@ -11,8 +11,8 @@ z, roll, pitch, yaw, source_radar_timestamp, destination_radar_timestamp``): one
 consecutive scans, the *source* being the later scan. Checked against the registrations of the
 real scans (``benchmarks/real_radar_accuracy.py``): ``(x, y, yaw)`` is the planar pose of the
 later (source) scan in the earlier (destination) scan's radar frame, ``T_dest_source``: a
-forward drive has ``x > 0``, and the registrations agree to centimetres with it, while its
-inverse is off by the full motion.
+forward drive has ``x > 0``, and the registrations agree with it within 0.2 m, while its
+inverse is off by the whole motion.
 """
 from __future__ import annotations
 
