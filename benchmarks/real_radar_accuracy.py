@@ -135,13 +135,14 @@ def kiss_pairs(scans: list[RadarScan], step: int, cfg: KissIcpConfig = KissIcpCo
     return np.stack([out[k] for k in sorted(out)]), seconds / max(n, 1)
 
 
-def evaluate(root: Path) -> tuple[list[Row], dict[str, Pairs], int]:
+def evaluate(root: Path) -> tuple[list[Row], dict[str, Pairs], int, dict[str, float]]:
+    """Rows of the table, the pairs per rate, the scan count, the mean ground-truth motion [m]."""
     rec = open_recording(root, "oxford")
     gt = read_radar_odometry(rec.ground_truth)
     scans = [rec.load(i) for i in range(len(rec))]
     rates = {"native": [(k, k + 1) for k in range(len(scans) - 1)],
              "every-other": [(k, k + 2) for k in range(len(scans) - 2)]}
-    T_gt = {rate: np.stack([planar(np.zeros(2), 0.0) for _ in p]) for rate, p in rates.items()}
+    T_gt = {rate: np.empty((len(p), 4, 4)) for rate, p in rates.items()}
     for rate, pairs in rates.items():
         for n, (i, j) in enumerate(pairs):
             G = ground_truth_pose(gt, int(rec.stamps_us[i]), int(rec.stamps_us[j]))

@@ -100,8 +100,9 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     from hybrid.inspect import (format_inspect, format_radar_folder, inspect_radar_folder,
                                 inspect_sequence, is_boreas_sequence)
 
+    data_cfg = _load_cfg(args).data  # --config / --set are checked on every path
     if args.layout is None and is_boreas_sequence(args.sequence):
-        report, fmt = inspect_sequence(args.sequence, _load_cfg(args).data), format_inspect
+        report, fmt = inspect_sequence(args.sequence, data_cfg), format_inspect
     else:  # a real-radar recording of any layout (hybrid/data/layouts)
         report, fmt = inspect_radar_folder(args.sequence, args.layout), format_radar_folder
     if args.json:
