@@ -58,7 +58,8 @@ def parse_grid(items: list[str]) -> dict[str, list[str]]:
 
 
 def write_tuned_checkpoint(src: Path, dst: Path, overrides: list[str], note: str) -> Path:
-    """Copy of checkpoint ``src`` with ``graph.*`` ``overrides`` in its stored config (weights,
+    """Copy of checkpoint ``src`` with ``overrides`` in its stored config (``graph.*``, or the
+    calibration ``model.covariance_sigma_scale`` of benchmarks/calibrate_covariance.py; weights,
     loss weights and metrics kept; optimizer and RNG state dropped: a file to ship, not to
     resume)."""
     from hybrid.checkpoint import load_checkpoint, save_checkpoint

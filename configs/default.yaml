@@ -55,6 +55,7 @@ model:
   covariance_head_hidden_dim: 64
   log_var_min: -12.0
   log_var_max: 4.0
+  covariance_sigma_scale: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]  # [x, y, z, roll, pitch, yaw] sigma factors, fitted on validation (benchmarks/calibrate_covariance.py)
 train: {}  # hybrid/train/config.py TrainConfig: paper defaults (Adam 1e-4, batch 8, 15 epochs,
   # MSE warm-up 5 epochs then Gaussian NLL); CPU budgets cap train.max_windows_per_epoch.
   # Staged training: train.init_from=[runs/imu/best.pt] starts the encoders (train.init_modules)

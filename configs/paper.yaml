@@ -49,3 +49,4 @@ model:
   covariance_head_hidden_dim: 128
   log_var_min: -12.0
   log_var_max: 4.0
+  covariance_sigma_scale: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]  # [x, y, z, roll, pitch, yaw] sigma factors, fitted on validation (benchmarks/calibrate_covariance.py)

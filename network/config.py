@@ -13,6 +13,7 @@ them into ``ConfigError``.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 
 
@@ -136,6 +137,13 @@ class ModelConfig:
     covariance_head_hidden_dim: int = 64
     log_var_min: float = -12.0  # clamp of predicted log-variances [log m^2 / log rad^2]
     log_var_max: float = 4.0
+    # Calibration of the predicted covariance, fitted on the validation split after training
+    # (benchmarks/calibrate_covariance.py): each predicted sigma of [x, y, z, roll, pitch, yaw]
+    # is multiplied by its factor at inference (eval mode; training sees the head's own). It
+    # absorbs what per-frame NLL cannot see: the lateral sigma the head learned is a third of the
+    # lateral errors, and the errors of consecutive frames are correlated (lag-1 autocorrelation
+    # 0.5-0.8), so a sum of frames varies (1 + rho) / (1 - rho) times more than independent ones.
+    covariance_sigma_scale: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
 
     @property
     def rotation_from_gyro(self) -> bool:
@@ -157,7 +165,8 @@ class ModelConfig:
                 except ValueError as err:
                     choices = [m.value for m in enum_cls]
                     raise ValueError(f"model.{name}: {value!r} is not one of {choices}") from err
-        for name in ("radar_unet_channels", "camera_encoder_channels", "camera_pool_hw"):
+        for name in ("radar_unet_channels", "camera_encoder_channels", "camera_pool_hw",
+                     "covariance_sigma_scale"):
             object.__setattr__(self, name, tuple(getattr(self, name)))
         if not (self.use_radar or self.use_camera or self.use_imu):
             problems.append("at least one of use_radar, use_camera, use_imu must be true")
@@ -206,6 +215,10 @@ class ModelConfig:
             problems.append(f"camera_iters must be >= 1, got {self.camera_iters}")
         if self.imu_samples < 1:
             problems.append(f"imu_samples must be >= 1, got {self.imu_samples}")
+        scale = self.covariance_sigma_scale
+        if len(scale) != 6 or not all(math.isfinite(v) and v > 0 for v in scale):
+            problems.append(f"covariance_sigma_scale must be 6 finite numbers > 0 "
+                            f"[x, y, z, roll, pitch, yaw], got {list(scale)}")
         if self.log_var_min >= self.log_var_max:
             problems.append(
                 f"log_var_min={self.log_var_min} must be < log_var_max={self.log_var_max}"

@@ -335,6 +335,11 @@ class RaciNet(nn.Module):
         if fit is not None:
             cov_input = torch.cat([cov_input, fit.quality], dim=-1)
         log_var, cov = self.covariance_head(cov_input)
+        if not self.training and any(v != 1.0 for v in self.cfg.covariance_sigma_scale):
+            # validation-split calibration: Σ' = S Σ S, S = diag(covariance_sigma_scale)
+            s = torch.tensor(self.cfg.covariance_sigma_scale, dtype=cov.dtype, device=cov.device)
+            cov = cov * s[:, None] * s[None, :]
+            log_var = log_var + 2.0 * torch.log(s)
         radar = frames.radar
         return RaciNetOutput(
             pose=pose, log_var=log_var, cov=cov, masks=masks,

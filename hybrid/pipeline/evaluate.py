@@ -170,8 +170,12 @@ class _Model:
         """Cache key: the network's weights and the settings that shape its input/output."""
         if self._source is None:
             cfg = config_to_dict(self.cfg)
+            network = dict(cfg["model"])
+            if network.get("covariance_sigma_scale") == [1.0] * 6:
+                # uncalibrated: the key of the outputs cached before the setting existed
+                network.pop("covariance_sigma_scale")
             settings = {"model": self.spec if self.model is None else None, "data": cfg["data"],
-                        "network": cfg["model"], "engine": "replay"}
+                        "network": network, "engine": "replay"}
             self._source = source_id(settings, None if self.model is None
                                      else self.model.state_dict())
         return self._source
