@@ -27,9 +27,9 @@ from hybrid.baselines import kiss_icp
 from hybrid.config import load_config
 from hybrid.data.sequence import BoreasSequence
 from hybrid.pipeline.evaluate import ICP_SIGMAS, _icp_relative_poses, _kiss_relative_poses
-from hybrid.pipeline.sources import RelativePoses
+from hybrid.engine.sources import RelativePoses
 from hybrid.metrics import evaluate_trajectory
-from hybrid.pipeline.smoothing import truth_and_open_loop
+from hybrid.engine.smoothing import truth_and_open_loop
 
 BASELINES = {"kiss-icp": _kiss_relative_poses, "radar-icp": _icp_relative_poses}
 

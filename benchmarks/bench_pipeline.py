@@ -1,7 +1,7 @@
 """Streaming pipeline latency: RaCI-Net step + ISAM2 update per 4 Hz radar frame, end to end.
 
 Feeds a Boreas-format sequence message by message (IMU 200 Hz, camera 10 Hz, radar 4 Hz, in
-time order) into :class:`hybrid.estimator.Estimator` and prints the per-frame latency of the
+time order) into :class:`hybrid.engine.estimator.Estimator` and prints the per-frame latency of the
 network step and of the graph update (median, p95), the latency of the push that completed each
 frame, end-to-end frames/s and the real-time factor against the 4 Hz radar, and the peak RSS.
 File reading (PNG decode) is timed separately: a live system gets decoded messages.
@@ -33,7 +33,7 @@ import torch
 from hybrid.config import DEFAULT_CONFIG, load_config
 from hybrid.constants import RADAR_HZ
 from hybrid.data.sequence import BoreasSequence
-from hybrid.estimator import Estimator, EstimatorOptions
+from hybrid.engine.estimator import Estimator, EstimatorOptions
 
 BUDGET_MS = 1000.0 / RADAR_HZ
 
@@ -62,8 +62,8 @@ def _offline(seq: BoreasSequence, model, cfg, device: str):
     """The batched reference of ``run-sequence --mode incremental``: predict_sequence +
     smooth(incremental), in its own world (the identity start), and that start pose."""
     from hybrid.geometry import inverse
-    from hybrid.pipeline.inference import predict_sequence
-    from hybrid.pipeline.smoothing import move_result, smooth
+    from hybrid.engine.inference import predict_sequence
+    from hybrid.engine.smoothing import move_result, smooth
 
     pred = predict_sequence(model, seq, cfg.data, device, chunk=cfg.train.val_chunk)
     ref = smooth(seq, pred, cfg.data, cfg.graph, "incremental")

@@ -19,8 +19,8 @@ import torch
 
 from hybrid.checkpoint import load_model
 from hybrid.data.sequence import BoreasSequence
-from hybrid.pipeline.inference import predict_sequence
-from hybrid.pipeline.replay import REPLAY_CPU_THREADS, replay_sequence
+from hybrid.engine.inference import predict_sequence
+from hybrid.engine.replay import REPLAY_CPU_THREADS, replay_sequence
 from hybrid.pipeline.run_sequence import DEFAULT_CHECKPOINT, default_sequence
 
 
@@ -47,7 +47,7 @@ def main() -> None:
         times[f"batched (chunk {args.chunk})"].append(time.perf_counter() - t0)
     n = len(rp.rel.frames)
     print(f"{seq.name}: {n} frames, torch threads: batched {torch.get_num_threads()}, engine "
-          f"{REPLAY_CPU_THREADS} (hybrid.pipeline.replay.REPLAY_CPU_THREADS)")
+          f"{REPLAY_CPU_THREADS} (hybrid.engine.replay.REPLAY_CPU_THREADS)")
     best = {k: min(v) for k, v in times.items()}
     for k, v in best.items():
         print(f"  {k:28s} {v:7.1f} s   {1e3 * v / n:7.1f} ms/frame")

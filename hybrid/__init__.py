@@ -2,8 +2,8 @@
 __version__ = "0.1.0"
 
 # Exported lazily so that ``import hybrid`` stays light (no torch, no gtsam).
-_LAZY = {"Estimator": "hybrid.estimator", "EstimatorOptions": "hybrid.estimator",
-         "PoseEstimate": "hybrid.estimator"}
+_LAZY = {"Estimator": "hybrid.engine.estimator", "EstimatorOptions": "hybrid.engine.estimator",
+         "PoseEstimate": "hybrid.engine.estimator"}
 
 
 def __getattr__(name: str):

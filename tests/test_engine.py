@@ -20,13 +20,13 @@ from hybrid.checkpoint import load_model, save_checkpoint
 from hybrid.cli import main
 from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import ConfigError, DataError
-from hybrid.estimator import Estimator, EstimatorOptions
+from hybrid.engine.estimator import Estimator, EstimatorOptions
 from hybrid.geometry import inverse, so3_log
 from hybrid.pipeline.evaluate import evaluate
-from hybrid.pipeline.inference import predict_sequence
-from hybrid.pipeline.initial_pose import initial_pose, parse_pose, pose_from_gnss
-from hybrid.pipeline.replay import _messages, estimate_sequence
-from hybrid.pipeline.smoothing import smooth
+from hybrid.engine.inference import predict_sequence
+from hybrid.engine.initial_pose import initial_pose, parse_pose, pose_from_gnss
+from hybrid.engine.replay import _messages, estimate_sequence
+from hybrid.engine.smoothing import smooth
 from hybrid.sim.faults import parse_fault_specs
 from hybrid.sim.writer import simulate_sequence
 from hybrid.trajectory import read_boreas_odometry
@@ -294,8 +294,8 @@ def test_networks_and_baselines_share_the_checkpoints_graph(tmp_path, caplog):
 def test_gnss_replay_reusing_the_network_outputs_equals_running_it(fault_seq, loaded, offline):
     """The incremental GNSS run replays the drive with the first pass's network outputs; a
     replay that runs the network again gives the same poses and covariances."""
-    from hybrid.pipeline.replay import replay_sequence
-    from hybrid.pipeline.smoothing import GnssOptions, gnss_fixes
+    from hybrid.engine.replay import replay_sequence
+    from hybrid.engine.smoothing import GnssOptions, gnss_fixes
 
     model, cfg = loaded
     seq = BoreasSequence(fault_seq, cfg.data)

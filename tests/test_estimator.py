@@ -20,11 +20,11 @@ import torch
 from hybrid.checkpoint import load_model, save_checkpoint
 from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import DataError, GraphError, SyncError
-from hybrid.estimator import Estimator, EstimatorOptions
+from hybrid.engine.estimator import Estimator, EstimatorOptions
 from hybrid.geometry import inverse, so3_log
-from hybrid.pipeline.inference import predict_sequence
-from hybrid.pipeline.initial_pose import gnss_start_graph, initial_pose
-from hybrid.pipeline.smoothing import GnssOptions, move_result, smooth
+from hybrid.engine.inference import predict_sequence
+from hybrid.engine.initial_pose import gnss_start_graph, initial_pose
+from hybrid.engine.smoothing import GnssOptions, move_result, smooth
 from hybrid.sim.faults import parse_fault_specs
 from hybrid.sim.writer import simulate_sequence
 from network.raci_net import RaciNet
@@ -141,7 +141,7 @@ def start_pose(seq: BoreasSequence, ref) -> np.ndarray:
 
 def n_warnings(caplog, text: str) -> int:
     """Warnings of the estimator itself containing ``text``."""
-    return sum(r.name == "hybrid.estimator" and r.levelno == logging.WARNING and text in r.getMessage()
+    return sum(r.name == "hybrid.engine.estimator" and r.levelno == logging.WARNING and text in r.getMessage()
                for r in caplog.records)
 
 

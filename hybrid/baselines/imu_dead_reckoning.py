@@ -16,7 +16,7 @@ from graphs.imu import make_bias, make_preintegration_params, preintegrate
 from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import DataError
 from hybrid.geometry import inverse
-from hybrid.pipeline.smoothing import imu_samples
+from hybrid.engine.smoothing import imu_samples
 from hybrid.trajectory import Trajectory
 
 

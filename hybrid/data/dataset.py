@@ -115,7 +115,7 @@ class FrameWindowDataset(Dataset):
 
     def load_window(self, s: int, start: int, length: int) -> dict[str, Any]:
         """The item of frames ``start .. start+length-1`` of sequence ``s`` (any length; used to
-        run whole sequences in order, see ``hybrid.pipeline.inference``)."""
+        run whole sequences in order, see ``hybrid.engine.inference``)."""
         seq, frames = self.sequences[s], self.frames[s][start:start + length]
         if not frames:
             raise DataError(f"{seq.root}: no frames at {start}..{start + length - 1}")

@@ -40,14 +40,14 @@ from hybrid.errors import DataError
 from hybrid.outdir import check_output_dir, clear_outputs
 from hybrid.geometry import inverse
 from hybrid.metrics import evaluate_trajectory
-from hybrid.pipeline.inference import ground_truth_trajectory, resolve_device
-from hybrid.pipeline.initial_pose import initial_pose as initial_pose_of
-from hybrid.pipeline.replay import replay_sequence
+from hybrid.engine.inference import ground_truth_trajectory, resolve_device
+from hybrid.engine.initial_pose import initial_pose as initial_pose_of
+from hybrid.engine.replay import replay_sequence
 from hybrid.pipeline.run_sequence import _write_text_atomic
-from hybrid.pipeline.smoothing import (GnssOptions, fit_correlated_errors, frame_error_autocorrelation,
+from hybrid.engine.smoothing import (GnssOptions, fit_correlated_errors, frame_error_autocorrelation,
                                        pose_errors, pose_nees, relative_pose_consistency, smooth,
                                        state_stamps, truth_and_open_loop)
-from hybrid.pipeline.sources import (RelativePoses, load_relative_poses, save_relative_poses,
+from hybrid.engine.sources import (RelativePoses, load_relative_poses, save_relative_poses,
                                      source_id)
 from hybrid.report import NEES_NOTE, markdown_table
 

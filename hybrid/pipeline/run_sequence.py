@@ -35,8 +35,8 @@ from hybrid.geometry import inverse
 from hybrid.metrics import evaluate_trajectory
 from hybrid.outdir import check_output_dir, clear_outputs, remove_stale_temps
 from hybrid.pipeline import plots
-from hybrid.pipeline.inference import ground_truth_trajectory, resolve_device
-from hybrid.pipeline.smoothing import pose_nees, relative_pose_consistency
+from hybrid.engine.inference import ground_truth_trajectory, resolve_device
+from hybrid.engine.smoothing import pose_nees, relative_pose_consistency
 from hybrid.report import format_comparison
 
 log = logging.getLogger(__name__)
@@ -113,12 +113,12 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     """Replay one sequence through the engine (network, bridge, graph); smooth; evaluate where
     ground truth exists; write, plot (and, with ``rerun_path``, record for the Rerun viewer).
 
-    ``initial_pose``: the first body pose (:func:`hybrid.pipeline.initial_pose.initial_pose`:
+    ``initial_pose``: the first body pose (:func:`hybrid.engine.initial_pose.initial_pose`:
     ``identity`` by default, ``gnss``, or 12 numbers). Without ground truth the trajectories are
     written in that frame and metrics.json says that no error can be computed.
     """
     from hybrid.configio import to_yaml
-    from hybrid.pipeline.replay import anchor_to_ground_truth, estimate_sequence
+    from hybrid.engine.replay import anchor_to_ground_truth, estimate_sequence
 
     if rerun_path is not None:
         viewer.require_rerun()

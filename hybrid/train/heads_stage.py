@@ -23,7 +23,7 @@ import torch
 
 from hybrid.config import Config
 from hybrid.data.dataset import FrameWindowDataset, collate
-from hybrid.pipeline.inference import _runs
+from hybrid.engine.inference import _runs
 from hybrid.train.validation import sequence_entry, summarise
 from network.losses import raci_loss
 from network.prior import frame_dt_from_stamps
@@ -133,7 +133,7 @@ class EncodedSequence:
 
 def encode_sequence(model: RaciNet, path: Path, cfg: Config) -> EncodedSequence:
     """Encoder outputs of a whole drive, in chunks of ``train.val_chunk`` frames (as
-    :func:`hybrid.pipeline.inference.predict_sequence` runs it, sharing the first scan's
+    :func:`hybrid.engine.inference.predict_sequence` runs it, sharing the first scan's
     encoding across chunks)."""
     model.eval()
     ds = FrameWindowDataset([path], cfg.data, window=1, stride=1)

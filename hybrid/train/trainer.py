@@ -32,7 +32,7 @@ from hybrid.data.fileio import write_text_atomic
 from hybrid.data.sequence import find_sequences
 from hybrid.errors import CheckpointError, ConfigError, DataError, OutputError
 
-from hybrid.pipeline.inference import predict_sequence
+from hybrid.engine.inference import predict_sequence
 from hybrid.outdir import check_output_dir, clear_outputs, remove_stale_temps
 from hybrid.checkpoint import load_checkpoint, load_model_state, save_checkpoint
 from hybrid.train.config import split_init_entry

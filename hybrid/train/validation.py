@@ -13,7 +13,7 @@ from hybrid.config import Config
 from hybrid.data.frames import EstimationFrame
 from hybrid.data.sequence import BoreasSequence
 from hybrid.metrics import HEADLINE, evaluate_trajectory
-from hybrid.pipeline.inference import compose_open_loop
+from hybrid.engine.inference import compose_open_loop
 
 SUMMARY_KEYS = ("frame_t_rmse_m", "frame_r_rmse_deg", "t_err_pct", "r_err_deg_per_100m")
 

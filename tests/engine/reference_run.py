@@ -50,8 +50,8 @@ def compute(root: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     network path (batch, with GNSS) on the reference drive, working under ``root``."""
     from hybrid.checkpoint import load_model
     from hybrid.data.sequence import BoreasSequence
-    from hybrid.pipeline.replay import estimate_sequence
-    from hybrid.pipeline.smoothing import GnssOptions, smooth
+    from hybrid.engine.replay import estimate_sequence
+    from hybrid.engine.smoothing import GnssOptions, smooth
     from hybrid.pipeline.evaluate import _Model, evaluate_sequence
     from hybrid.pipeline.run_sequence import run_sequence
 

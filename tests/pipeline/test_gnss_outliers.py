@@ -13,8 +13,8 @@ from hybrid.cli import main
 from hybrid.data.frames import build_frames
 from hybrid.data.gnss import GnssFixes, read_gnss_csv, write_gnss_csv
 from hybrid.data.sequence import BoreasSequence
-from hybrid.pipeline.smoothing import GnssOptions, smooth
-from hybrid.pipeline.sources import perturbed_ground_truth
+from hybrid.engine.smoothing import GnssOptions, smooth
+from hybrid.engine.sources import perturbed_ground_truth
 from tiny import tiny_config
 
 
@@ -61,7 +61,7 @@ def test_run_sequence_counts_the_rejected_fixes(tiny_dataset, tiny_checkpoint, t
     # farther off than a trained one's to be told apart from drift
     move_fixes(seq, [1, 3, 5, 7], offset_m=300.0)  # not in a row: a repeated offset is drift
     # The gate alone is under test: start from the true first pose (half of these fixes are
-    # outliers, more than the GNSS start's heading vote outvotes, hybrid/pipeline/initial_pose.py).
+    # outliers, more than the GNSS start's heading vote outvotes, hybrid/engine/initial_pose.py).
     cfg = tiny_config()
     s = BoreasSequence(seq, cfg.data)
     T_enu_b0 = s.poses("radar").T_enu_sensor[0] @ np.linalg.inv(s.calib.T_applanix_radar)

@@ -9,9 +9,9 @@ import numpy as np
 import torch
 
 from hybrid.data.sequence import BoreasSequence, find_sequences
-from hybrid.estimator import Estimator
+from hybrid.engine.estimator import Estimator
 from hybrid.checkpoint import load_model, save_checkpoint
-from hybrid.pipeline.inference import predict_sequence
+from hybrid.engine.inference import predict_sequence
 from network.raci_net import RaciNet
 from tiny import tiny_config
 

@@ -15,8 +15,8 @@ from hybrid.data.frames import build_frames
 from hybrid.data.sequence import BoreasSequence
 from hybrid.pipeline.evaluate import evaluate
 from hybrid.metrics import evaluate_trajectory
-from hybrid.pipeline.smoothing import GnssOptions, pose_nees, relative_pose_consistency, smooth
-from hybrid.pipeline.sources import perturbed_ground_truth
+from hybrid.engine.smoothing import GnssOptions, pose_nees, relative_pose_consistency, smooth
+from hybrid.engine.sources import perturbed_ground_truth
 from hybrid.geometry import inverse, make_pose
 from hybrid.trajectory import read_boreas_odometry, read_frame, read_tum
 from tiny import tiny_config
@@ -133,8 +133,8 @@ def test_frame_error_autocorrelation_recovers_a_gauss_markov_error(long_tiny_seq
     autocorrelation follows c phi^lag and the fit returns (c, tau); independent errors give ~0."""
     import dataclasses
 
-    from hybrid.pipeline.smoothing import fit_correlated_errors, frame_error_autocorrelation
-    from hybrid.pipeline.sources import RelativePoses
+    from hybrid.engine.smoothing import fit_correlated_errors, frame_error_autocorrelation
+    from hybrid.engine.sources import RelativePoses
 
     cfg = tiny_config()
     frames = build_frames(BoreasSequence(long_tiny_sequence, cfg.data), cfg.data)
@@ -166,8 +166,8 @@ def test_frame_error_autocorrelation_stops_at_gaps(long_tiny_sequence):
     alternating error signs are fully correlated inside a run and anti-correlated across."""
     import dataclasses
 
-    from hybrid.pipeline.smoothing import frame_error_autocorrelation
-    from hybrid.pipeline.sources import RelativePoses
+    from hybrid.engine.smoothing import frame_error_autocorrelation
+    from hybrid.engine.sources import RelativePoses
 
     cfg = tiny_config()
     base = build_frames(BoreasSequence(long_tiny_sequence, cfg.data), cfg.data)
@@ -187,7 +187,7 @@ def test_frame_error_autocorrelation_stops_at_gaps(long_tiny_sequence):
 def test_initial_velocity_prior_is_as_uncertain_as_the_first_relative_pose():
     """sigma_v = sqrt(sigma_t,max^2 / dt^2 + prior_vel_sigma^2) from the covariance the graph
     uses for the first frame, capped at MAX_INITIAL_VEL_SIGMA_MPS."""
-    from hybrid.pipeline.smoothing import MAX_INITIAL_VEL_SIGMA_MPS, initial_state
+    from hybrid.engine.smoothing import MAX_INITIAL_VEL_SIGMA_MPS, initial_state
 
     def first(sigma_t):
         cov = np.diag(np.r_[np.full(3, 1e-4), np.array([0.05, sigma_t, 0.05]) ** 2])
@@ -393,7 +393,7 @@ def test_evaluate_cache_reuses_network_outputs(tiny_dataset, tiny_checkpoint, tm
 
 def test_relative_pose_cache_round_trip_and_keys(tiny_dataset, tmp_path):
     from hybrid.config import load_config
-    from hybrid.pipeline.sources import load_relative_poses, save_relative_poses, source_id
+    from hybrid.engine.sources import load_relative_poses, save_relative_poses, source_id
 
     cfg = load_config(None)
     seq = BoreasSequence(sorted((tiny_dataset / "val").iterdir())[0], cfg.data)

@@ -10,7 +10,7 @@ pytest.importorskip("rosbags")
 
 import hybrid  # noqa: E402
 from hybrid.data.sequence import BoreasSequence  # noqa: E402
-from hybrid.estimator import Estimator  # noqa: E402
+from hybrid.engine.estimator import Estimator  # noqa: E402
 from hybrid.ros.bag import BagSource, OdometryBagWriter, export_bag, read_odometry_bag  # noqa: E402
 from tiny import tiny_sim_config  # noqa: E402
 

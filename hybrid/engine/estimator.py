@@ -20,7 +20,7 @@ When a radar frame ``(k-1, k)`` is processed: as soon as its inputs are complete
   the same image and flag.
 
 This class is the estimation engine of the project: ``hybrid run-sequence`` and ``hybrid
-evaluate`` replay a recorded sequence through it (:mod:`hybrid.pipeline.replay`). Per frame the
+evaluate`` replay a recorded sequence through it (:mod:`hybrid.engine.replay`). Per frame the
 inputs are built exactly as the reader builds them (``polar_to_cartesian``, ``resize_camera``,
 ``resample_imu``, the raw samples around the interval for the preintegration), the network runs
 one ``RaciNet.step`` with its temporal state carried, the output goes through
@@ -37,7 +37,7 @@ Degraded input (a warning on the ``hybrid`` logger, never a crash):
 * radar and IMU both missing over an interval: the graph restarts at the next frame from the
   latest estimate moved at constant velocity (``result()`` covers the new segment).
 
-The batched network path (:func:`hybrid.pipeline.inference.predict_sequence`, windows of
+The batched network path (:func:`hybrid.engine.inference.predict_sequence`, windows of
 frames, used by training validation) computes the same network step over the reader's frames;
 ``tests/test_engine.py`` holds the two equal.
 """
@@ -68,7 +68,7 @@ from hybrid.data.imu import ImuData, ImuFrame, resample_imu
 from hybrid.data.radar import RadarScan, polar_to_cartesian
 from hybrid.errors import DataError, GraphError, HybridError, SyncError
 from hybrid.geometry import inverse, pose_to_vec
-from hybrid.pipeline.smoothing import initial_state, pose_frame_extrinsic
+from hybrid.engine.smoothing import initial_state, pose_frame_extrinsic
 
 log = logging.getLogger(__name__)
 
@@ -87,7 +87,7 @@ class EstimatorOptions:
             preintegration then uses ``GRAVITY_MPS2``, else 0).
         gnss_lever_arm_m: antenna position in the body frame [m]; None: the graph config's.
         initial_vel_w: velocity at the first state [m/s] (world); None: from the first relative
-            pose, as ``hybrid.pipeline.smoothing.smooth`` does.
+            pose, as ``hybrid.engine.smoothing.smooth`` does.
         max_pending_s: radar scans may wait at most this long [s] for IMU/camera; more is a
             :class:`SyncError` (an IMU stream that stopped), which keeps memory bounded.
         timing_history: how many per-frame timings :attr:`Estimator.timings` keeps.

@@ -1,6 +1,6 @@
 """Run RaCI-Net over a whole sequence, in order, carrying the temporal state.
 
-The batched implementation of the engine's network step (:class:`hybrid.estimator.Estimator`),
+The batched implementation of the engine's network step (:class:`hybrid.engine.estimator.Estimator`),
 used by training validation: frames are fed in chunks of consecutive frames (each scan/image
 encoded once); the LSTM state and the encodings of the scan/image two chunks share are carried
 from chunk to chunk and reset after a gap (frames spanning a radar gap are dropped by the reader,
@@ -8,7 +8,7 @@ so the state would otherwise bridge an unseen interval). It gives the engine's o
 (``tests/test_engine.py``: relative poses to 1e-5, the same camera flags). With 2 CPU threads it
 is 4.3x faster than the engine's per-frame step with 2 threads, and about as fast as that step
 with 1 thread, which is what the replay uses (``benchmarks/bench_replay.py``, numbers in
-``hybrid.pipeline.replay.REPLAY_CPU_THREADS``).
+``hybrid.engine.replay.REPLAY_CPU_THREADS``).
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from hybrid.data.frames import EstimationFrame
 from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import DataError
 from hybrid.geometry import compose_relative, vec_to_pose
-from hybrid.pipeline.sources import RelativePoses
+from hybrid.engine.sources import RelativePoses
 from hybrid.trajectory import Trajectory
 from network.prior import frame_dt_from_stamps
 

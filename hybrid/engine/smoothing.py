@@ -24,8 +24,8 @@ from hybrid.data.config import DataConfig, PoseFrame
 from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import GraphError
 from hybrid.geometry import inverse, se3_log
-from hybrid.pipeline.inference import compose_open_loop, ground_truth_trajectory
-from hybrid.pipeline.sources import RelativePoses
+from hybrid.engine.inference import compose_open_loop, ground_truth_trajectory
+from hybrid.engine.sources import RelativePoses
 from hybrid.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -74,7 +74,7 @@ def initial_state(t_us: int, T_w_b0: np.ndarray, first: RelativePoseMeasurement,
                   graph_cfg: GraphConfig) -> InitialState:
     """The smoother's first state: ``T_w_b0`` with the velocity of the first relative pose
     (``R_w_b0 t_01 / dt``; no ground-truth velocity is used). Shared by :func:`smooth` and the
-    streaming :class:`hybrid.estimator.Estimator`.
+    streaming :class:`hybrid.engine.estimator.Estimator`.
 
     The velocity prior is as uncertain as that relative pose: its translation sigma (largest
     axis, as the graph uses the covariance) over ``dt``, with ``graph.prior_vel_sigma_mps``
@@ -162,13 +162,13 @@ def smooth(sequence: BoreasSequence, rel: RelativePoses, data_cfg: DataConfig,
            use_imu: bool = True, initial: str | None = None) -> SmoothingOutput:
     """Open-loop composition and factor-graph smoothing of one sequence's relative poses (the
     classical baselines and the perturbed-ground-truth source; networks go through
-    :mod:`hybrid.pipeline.replay`, which smooths its measurements the same way).
+    :mod:`hybrid.engine.replay`, which smooths its measurements the same way).
 
-    The first pose is ``initial`` (:func:`hybrid.pipeline.initial_pose.initial_pose`; identity
+    The first pose is ``initial`` (:func:`hybrid.engine.initial_pose.initial_pose`; identity
     by default, the first GNSS fix with GNSS). Where ground truth exists, the result is moved
     rigidly into its world for evaluation (a GNSS run is in ENU already).
     """
-    from hybrid.pipeline.initial_pose import gnss_start_graph, initial_pose
+    from hybrid.engine.initial_pose import gnss_start_graph, initial_pose
 
     frames = rel.frames
     stamps = state_stamps(frames)

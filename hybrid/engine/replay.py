@@ -1,11 +1,11 @@
-"""Replay a recorded sequence through the estimation engine (:class:`hybrid.estimator.Estimator`).
+"""Replay a recorded sequence through the estimation engine (:class:`hybrid.engine.estimator.Estimator`).
 
 ``hybrid run-sequence`` and ``hybrid evaluate`` run a network this way, as a live system would
 receive the sensors: every IMU sample, radar scan, camera image (and GNSS fix) of the sequence
 is pushed in time order (ties: IMU, GNSS, radar, camera), so the frame assembly (camera choice,
 gap rules, network-state resets), the network step, the bridge and the graph update are the
 streaming ones. Ground truth is never read here: the first pose is the caller's ``T_w_b0``
-(:func:`hybrid.pipeline.initial_pose.initial_pose`).
+(:func:`hybrid.engine.initial_pose.initial_pose`).
 
 The incremental (ISAM2) trajectory is the engine's own; the batch trajectory is the
 Levenberg-Marquardt smoother over the same measurements (:func:`batch_smooth`).
@@ -31,10 +31,10 @@ from hybrid.bridge import network_to_measurement
 from hybrid.data.frames import build_frames
 from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import ConfigError, DataError, GraphError
-from hybrid.estimator import Estimator, EstimatorOptions, PoseEstimate
-from hybrid.pipeline.initial_pose import gnss_start_graph, initial_pose
-from hybrid.pipeline.smoothing import initial_state, move_result, pose_frame_extrinsic
-from hybrid.pipeline.sources import RelativePoses
+from hybrid.engine.estimator import Estimator, EstimatorOptions, PoseEstimate
+from hybrid.engine.initial_pose import gnss_start_graph, initial_pose
+from hybrid.engine.smoothing import initial_state, move_result, pose_frame_extrinsic
+from hybrid.engine.sources import RelativePoses
 from hybrid.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -263,12 +263,12 @@ def estimate_sequence(seq: BoreasSequence, model, cfg, mode: str = "batch", use_
     """Replay ``seq`` through the engine and smooth it (``mode`` batch: LM over the replay's
     measurements; incremental: the engine's own ISAM2), without and (``use_gnss``) with GNSS.
 
-    The first pose is ``initial`` (:func:`hybrid.pipeline.initial_pose.initial_pose`; default identity, and the first GNSS
+    The first pose is ``initial`` (:func:`hybrid.engine.initial_pose.initial_pose`; default identity, and the first GNSS
     fix with its track heading for the GNSS run, whose world is ENU).
     """
     from hybrid.constants import GRAVITY_MPS2
-    from hybrid.pipeline.inference import compose_open_loop
-    from hybrid.pipeline.smoothing import GnssOptions, gnss_fixes
+    from hybrid.engine.inference import compose_open_loop
+    from hybrid.engine.smoothing import GnssOptions, gnss_fixes
 
     if mode not in ("batch", "incremental"):
         raise ConfigError(f"mode {mode!r}: expected 'batch' or 'incremental'")
