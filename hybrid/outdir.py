@@ -15,6 +15,7 @@ import tempfile
 from pathlib import Path
 from typing import Iterable
 
+from hybrid.data.fileio import write_text_atomic
 from hybrid.errors import OutputError
 
 log = logging.getLogger(__name__)
@@ -70,3 +71,10 @@ def remove_stale_temps(folder: str | Path, pattern: str = ".*.tmp") -> list[Path
     if stale:
         log.info("%s: removed %d stale temp file(s) of an interrupted write", folder, len(stale))
     return stale
+
+
+def write_output_text(path: Path, text: str) -> Path:
+    """Write one output file (UTF-8) atomically, creating its folder; returns ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(path, text)
+    return path

@@ -30,7 +30,7 @@ def _to_device(item: dict, device: torch.device) -> dict:
     return {k: (v[None].to(device) if isinstance(v, torch.Tensor) else v) for k, v in item.items()}
 
 
-def _runs(frames: list[EstimationFrame]) -> list[tuple[int, int]]:
+def consecutive_runs(frames: list[EstimationFrame]) -> list[tuple[int, int]]:
     """[start, end) index ranges of consecutive frames (split where a frame follows a gap)."""
     runs, start = [], 0
     for i in range(1, len(frames) + 1):
@@ -55,7 +55,7 @@ def predict_sequence(model: torch.nn.Module, sequence: BoreasSequence | str,
     model.eval()
     poses, covs, flags = [], [], []
     masks: dict[str, list[np.ndarray]] = {}
-    runs = _runs(frames)
+    runs = consecutive_runs(frames)
     run_starts = {a for a, _ in runs}
     chunks = [(s, min(chunk, e - s)) for a, e in runs for s in range(a, e, chunk)]
     bar = None

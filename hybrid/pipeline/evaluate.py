@@ -37,13 +37,12 @@ from hybrid.configio import to_yaml
 from hybrid.constants import US_PER_S
 from hybrid.data.sequence import BoreasSequence, find_sequences
 from hybrid.errors import DataError
-from hybrid.outdir import check_output_dir, clear_outputs
+from hybrid.outdir import check_output_dir, clear_outputs, write_output_text
 from hybrid.geometry import inverse
 from hybrid.metrics import evaluate_trajectory
 from hybrid.engine.inference import ground_truth_trajectory, resolve_device
 from hybrid.engine.initial_pose import initial_pose as initial_pose_of
 from hybrid.engine.replay import replay_sequence
-from hybrid.pipeline.run_sequence import _write_text_atomic
 from hybrid.engine.smoothing import (GnssOptions, fit_correlated_errors, frame_error_autocorrelation,
                                        pose_errors, pose_nees, relative_pose_consistency, smooth,
                                        state_stamps, truth_and_open_loop)
@@ -475,12 +474,12 @@ def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str |
             name += "'"
         results[name] = {"spec": str(spec), "sequences": per_seq, "aggregate": aggregate(per_seq)}
     out_dir = Path(out_dir)
-    _write_text_atomic(out_dir / "config.yaml",
+    write_output_text(out_dir / "config.yaml",
                        f"# graph settings shared by every model, from {source}\n"
                        + to_yaml(dataclasses.replace(models[0].cfg, graph=graph)))
     md, csvs = format_results(results)
-    _write_text_atomic(out_dir / "results.json", json.dumps(results, indent=2))
+    write_output_text(out_dir / "results.json", json.dumps(results, indent=2))
     for fname, text in csvs.items():
-        _write_text_atomic(out_dir / fname, text)
-    _write_text_atomic(out_dir / "results.md", md + "\n")
+        write_output_text(out_dir / fname, text)
+    write_output_text(out_dir / "results.md", md + "\n")
     return md

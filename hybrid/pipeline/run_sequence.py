@@ -28,12 +28,11 @@ import numpy as np
 from hybrid import viewer
 from hybrid.checkpoint import load_model
 from hybrid.constants import US_PER_S
-from hybrid.data.fileio import write_text_atomic
 from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import CheckpointError
 from hybrid.geometry import inverse
 from hybrid.metrics import evaluate_trajectory
-from hybrid.outdir import check_output_dir, clear_outputs, remove_stale_temps
+from hybrid.outdir import check_output_dir, clear_outputs, remove_stale_temps, write_output_text
 from hybrid.pipeline import plots
 from hybrid.engine.inference import ground_truth_trajectory, resolve_device
 from hybrid.engine.smoothing import pose_nees, relative_pose_consistency
@@ -75,18 +74,12 @@ class RunSummary:
     files: list[Path] = field(default_factory=list)
 
 
-def _write_text_atomic(path: Path, text: str) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(path, text)
-    return path
-
-
 def _write_cov_csv(path: Path, t_us: np.ndarray, cov: np.ndarray) -> Path:
     comps = ["rot_x", "rot_y", "rot_z", "t_x", "t_y", "t_z"]
     header = "t_us," + ",".join(f"c_{a}_{b}" for a in comps for b in comps)
     lines = [header] + [f"{int(t)}," + ",".join(f"{v:.9g}" for v in c.ravel())
                         for t, c in zip(t_us, cov)]
-    return _write_text_atomic(path, "\n".join(lines) + "\n")
+    return write_output_text(path, "\n".join(lines) + "\n")
 
 
 def default_sequence(out_dir: Path) -> Path:
@@ -185,8 +178,8 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     for name, run in est.runs.items():
         files.append(_write_cov_csv(traj_dir / f"{name}_cov.csv", run.result.t_us,
                                     run.result.cov_rot_trans))
-    files.append(_write_text_atomic(out_dir / "metrics.json", json.dumps(metrics, indent=2)))
-    files.append(_write_text_atomic(out_dir / "config.yaml", to_yaml(cfg)))
+    files.append(write_output_text(out_dir / "metrics.json", json.dumps(metrics, indent=2)))
+    files.append(write_output_text(out_dir / "config.yaml", to_yaml(cfg)))
 
     base = est.runs["smoothed"]
     shown = {"open loop": est.open_loop, "smoothed": base.trajectory}

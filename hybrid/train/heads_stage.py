@@ -23,7 +23,7 @@ import torch
 
 from hybrid.config import Config
 from hybrid.data.dataset import FrameWindowDataset, collate
-from hybrid.engine.inference import _runs
+from hybrid.engine.inference import consecutive_runs
 from hybrid.train.validation import sequence_entry, summarise
 from network.losses import raci_loss
 from network.prior import frame_dt_from_stamps
@@ -138,7 +138,7 @@ def encode_sequence(model: RaciNet, path: Path, cfg: Config) -> EncodedSequence:
     model.eval()
     ds = FrameWindowDataset([path], cfg.data, window=1, stride=1)
     frames = ds.frames[0]
-    runs = _runs(frames)
+    runs = consecutive_runs(frames)
     run_starts = {a for a, _ in runs}
     chunk = cfg.train.val_chunk
     out, cache = [], None
