@@ -141,8 +141,8 @@ def start_pose(seq: BoreasSequence, ref) -> np.ndarray:
 
 def n_warnings(caplog, text: str) -> int:
     """Warnings of the estimator itself containing ``text``."""
-    return sum(r.name == "hybrid.engine.estimator" and r.levelno == logging.WARNING and text in r.getMessage()
-               for r in caplog.records)
+    return sum(r.name.startswith("hybrid.engine.") and r.name != "hybrid.engine.replay"
+               and r.levelno == logging.WARNING and text in r.getMessage() for r in caplog.records)
 
 
 def pose_errors(T_a: np.ndarray, T_b: np.ndarray) -> tuple[float, float]:

@@ -167,6 +167,14 @@ def _nearest(stamps: np.ndarray, t_us: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return pick, np.abs(stamps[pick] - t_us).astype(np.float64)
 
 
+def spans_radar_gap(t0_us, t1_us, max_gap_radar_s: float):
+    """Whether the frame between radar stamps ``t0_us`` and ``t1_us`` spans a radar gap: the two
+    scans lie more than ``max_gap_radar_s`` apart. Such a frame gets no network relative pose:
+    the reader drops it (:func:`build_frames`, training labels) and the streaming engine
+    propagates its interval with the IMU only. Scalars (a bool) or arrays (elementwise)."""
+    return (np.asarray(t1_us) - np.asarray(t0_us)) > max_gap_radar_s * US_PER_S
+
+
 def camera_for_stamp(camera_us: np.ndarray, t_us: int, max_offset_s: float) -> int | None:
     """Index into ``camera_us`` of the image of radar stamp ``t_us``: the closest one (the
     earlier on a tie), or None when none lies within ``max_offset_s``. The one camera rule of
@@ -192,7 +200,7 @@ def build_frames(seq: BoreasSequence, cfg: DataConfig | None = None) -> list[Est
 
     # Radar gaps: drop the frames that span them.
     radar_gaps = _gap_intervals(r_us, cfg.max_gap_radar_s)
-    radar_bad = (t1 - t0) > cfg.max_gap_radar_s * US_PER_S
+    radar_bad = spans_radar_gap(t0, t1, cfg.max_gap_radar_s)
     if len(radar_gaps):
         _warn(seq, "radar", radar_gaps, int(radar_bad.sum()), "spanning them dropped")
     keep &= ~radar_bad

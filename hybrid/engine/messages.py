@@ -1,0 +1,74 @@
+"""Checks of one pushed sensor message, before it changes any state of the engine.
+
+Each raises :class:`hybrid.errors.DataError` naming the sensor, the stamp, the field, what was
+expected and the unit; the plausibility bounds are the project's constants
+(``MAX_IMU_GYRO_RPS``, ``MAX_ABS_POSITION_M``...).
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hybrid.constants import MAX_STAMP_US, MIN_STAMP_US
+from hybrid.errors import DataError
+
+
+def check_stamp(sensor: str, t_us: Any) -> int:
+    """``t_us`` as an int [µs]: an integer between ``MIN_STAMP_US`` and ``MAX_STAMP_US``."""
+    if isinstance(t_us, (bool, np.bool_)) or not isinstance(t_us, (int, np.integer)):
+        raise DataError(f"{sensor}: expected an integer microsecond stamp t_us, got "
+                        f"{t_us!r} ({type(t_us).__name__})")
+    if not MIN_STAMP_US <= int(t_us) <= MAX_STAMP_US:  # checked before any state changes
+        raise DataError(f"{sensor}: stamp t={int(t_us)} us outside {MIN_STAMP_US}..{MAX_STAMP_US} us "
+                        "(0 .. the year 2100 since the epoch): message rejected")
+    return int(t_us)
+
+
+def check_vector(sensor: str, t_us: int, name: str, value: Any, unit: str, n: int = 3,
+                 max_abs: float = np.inf) -> np.ndarray:
+    """``value`` as a finite float64 ``(n,)`` vector with every component within ``max_abs``."""
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise DataError(f"{sensor} at t={t_us} us: {name} must be numeric ({unit}), got "
+                        f"{type(value).__name__}") from err
+    if a.shape != (n,):
+        raise DataError(f"{sensor} at t={t_us} us: {name} expected shape ({n},) [{unit}], got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise DataError(f"{sensor} at t={t_us} us: {name} holds "
+                        f"{int(np.size(a) - np.count_nonzero(np.isfinite(a)))} NaN/inf value(s) "
+                        f"(expected finite [{unit}])")
+    if np.any(np.abs(a) > max_abs):
+        raise DataError(f"{sensor} at t={t_us} us: {name} = {a.tolist()} {unit} is outside the "
+                        f"plausible range +-{max_abs:.6g} {unit}: message rejected")
+    return a
+
+
+def check_pose(T: Any) -> np.ndarray:
+    """``T`` as a finite ``(4, 4)`` float pose (the first body pose ``T_w_b0``)."""
+    T = np.asarray(T, dtype=float)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise DataError(f"Estimator: T_w_b0 must be a finite (4, 4) pose, got shape {T.shape}")
+    return T
+
+
+def check_cartesian_radar(t_us: int, scan: Any, px: int) -> np.ndarray:
+    """A cartesian radar image: ``(px, px)`` float, finite."""
+    img = np.asarray(scan)
+    if img.shape != (px, px) or img.dtype.kind != "f":
+        raise DataError(f"radar scan at t={t_us} us: expected a RadarScan or a ({px}, {px}) "
+                        f"float cartesian image, got shape {img.shape} dtype {img.dtype}")
+    if not np.all(np.isfinite(img)):
+        raise DataError(f"radar scan at t={t_us} us: cartesian image holds NaN/inf values "
+                        "(expected finite power in [0, 1])")
+    return img
+
+
+def check_camera(t_us: int, rgb: Any) -> np.ndarray:
+    """A camera image: ``(H, W, 3)`` uint8 RGB, not empty."""
+    img = np.asarray(rgb)
+    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8 or 0 in img.shape:
+        raise DataError(f"camera image at t={t_us} us: expected (H, W, 3) uint8 RGB, got shape "
+                        f"{img.shape} dtype {img.dtype}")
+    return img
