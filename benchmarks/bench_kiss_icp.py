@@ -29,7 +29,7 @@ from hybrid.data.sequence import BoreasSequence
 from hybrid.pipeline.evaluate import ICP_SIGMAS, _icp_relative_poses, _kiss_relative_poses
 from hybrid.engine.sources import RelativePoses
 from hybrid.metrics import evaluate_trajectory
-from hybrid.engine.smoothing import truth_and_open_loop
+from hybrid.evaluation import truth_and_open_loop
 
 BASELINES = {"kiss-icp": _kiss_relative_poses, "radar-icp": _icp_relative_poses}
 

@@ -63,7 +63,8 @@ def _offline(seq: BoreasSequence, model, cfg, device: str):
     smooth(incremental), in its own world (the identity start), and that start pose."""
     from hybrid.geometry import inverse
     from hybrid.engine.inference import predict_sequence
-    from hybrid.engine.smoothing import move_result, smooth
+    from hybrid.engine.smoothing import move_result
+    from hybrid.evaluation import smooth
 
     pred = predict_sequence(model, seq, cfg.data, device, chunk=cfg.train.val_chunk)
     ref = smooth(seq, pred, cfg.data, cfg.graph, "incremental")

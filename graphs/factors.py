@@ -1,4 +1,5 @@
-"""One small ``add_*`` function per factor type (house rule 10).
+"""One small ``add_*`` function per factor type: building the graph stays separate from solving
+and reporting it.
 
 Keys: ``X(k)`` pose (Pose3, body in world), ``V(k)`` velocity (world frame, m/s), ``B(k)`` IMU
 bias (``[acc, gyro]``), ``E(k)`` the correlated part of the error of the relative pose that

@@ -1,4 +1,5 @@
-"""THE conversion point between the network's pose/covariance and GTSAM's (house rule 7).
+"""THE conversion point between the network's pose/covariance and GTSAM's: no other module
+reorders covariance components, so the two orders cannot be mixed up elsewhere.
 
 Network side: a relative pose of the *radar* frame as ``[x, y, z, roll, pitch, yaw]`` (6,)
 (``R = Rz(yaw) Ry(pitch) Rx(roll)``, metres and radians) with a (6, 6) covariance in that same

@@ -5,8 +5,8 @@ Settings precedence (one rule for every command): the packaged defaults < the ch
 stored config (its ``graph:`` section is the recommended graph for that network) < the
 ``--config`` file's ``graph:`` section < ``--set`` overrides.
 
-Loading uses ``torch.load(weights_only=True)``: no arbitrary object is ever unpickled (house
-rule 13). Everything stored is a tensor, a number, a string, or a dict/list of those.
+Loading uses ``torch.load(weights_only=True)``: no arbitrary object is ever unpickled (a
+checkpoint from elsewhere cannot run code on load). Everything stored is a tensor, a number, a string, or a dict/list of those.
 """
 from __future__ import annotations
 

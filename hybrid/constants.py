@@ -1,4 +1,4 @@
-"""Physical and dataset constants, each defined once (house rule 9)."""
+"""Physical and dataset constants, each defined once, so that no two modules can disagree on one."""
 from __future__ import annotations
 
 # Standard gravity [m/s^2] (CGPM 1901). The only gravity constant in the project.

@@ -26,7 +26,7 @@ from hybrid.pipeline.evaluate import evaluate
 from hybrid.engine.inference import predict_sequence
 from hybrid.engine.initial_pose import initial_pose, parse_pose, pose_from_gnss
 from hybrid.engine.replay import _messages, estimate_sequence
-from hybrid.engine.smoothing import smooth
+from hybrid.evaluation import smooth
 from hybrid.sim.faults import parse_fault_specs
 from hybrid.sim.writer import simulate_sequence
 from hybrid.trajectory import read_boreas_odometry

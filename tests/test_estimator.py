@@ -24,7 +24,8 @@ from hybrid.engine.estimator import Estimator, EstimatorOptions
 from hybrid.geometry import inverse, so3_log
 from hybrid.engine.inference import predict_sequence
 from hybrid.engine.initial_pose import gnss_start_graph, initial_pose
-from hybrid.engine.smoothing import GnssOptions, move_result, smooth
+from hybrid.engine.smoothing import GnssOptions, gnss_fixes, move_result
+from hybrid.evaluation import smooth
 from hybrid.sim.faults import parse_fault_specs
 from hybrid.sim.writer import simulate_sequence
 from network.raci_net import RaciNet
@@ -133,10 +134,12 @@ def offline(seq: BoreasSequence, model, cfg, gnss: GnssOptions | None = None):
 
 
 def start_pose(seq: BoreasSequence, ref) -> np.ndarray:
-    """The first pose smooth() starts from: the identity, or the first GNSS fix."""
+    """The first pose smooth() starts from: the identity, or the first GNSS fix of the sequence
+    (as run-sequence starts: from every fix, also one before the first radar state)."""
     if not ref.gnss_fixes:
         return np.eye(4)
-    return initial_pose("gnss", ref.gnss_fixes, tuple(seq.metadata["gnss"]["lever_arm_b_m"]))
+    arm = tuple(seq.metadata["gnss"]["lever_arm_b_m"])
+    return initial_pose("gnss", gnss_fixes(seq, GnssOptions()), arm)
 
 
 def n_warnings(caplog, text: str) -> int:
@@ -190,7 +193,7 @@ def test_gnss_matches_offline(clean_seq, checkpoint, loaded):
     _, ref = offline(seq, model, cfg, gnss=GnssOptions())
     arm = tuple(seq.metadata["gnss"]["lever_arm_b_m"])
     # the GNSS start's looser first-state priors, as smooth() uses them
-    cfg = dataclasses.replace(cfg, graph=gnss_start_graph(cfg.graph, ref.gnss_fixes))
+    cfg = dataclasses.replace(cfg, graph=gnss_start_graph(cfg.graph, gnss_fixes(seq, GnssOptions())))
     est = Estimator(None, seq.calib, start_pose(seq, ref), model=model, config=cfg,
                     options=EstimatorOptions(use_gnss=True, gnss_lever_arm_m=arm))
     fixes = seq.gnss()

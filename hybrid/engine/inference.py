@@ -113,18 +113,6 @@ def compose_open_loop(frames: list[EstimationFrame], pose_vec: np.ndarray,
     return Trajectory(t_us=np.asarray(stamps, dtype=np.int64), T_world_sensor=T)
 
 
-def ground_truth_trajectory(sequence: BoreasSequence, t_us: np.ndarray,
-                            pose_frame: str = "radar") -> Trajectory:
-    """Ground truth at radar stamps ``t_us`` from ``applanix/radar_poses.csv`` (interpolated).
-
-    ``pose_frame="applanix"`` maps it to the body frame: ``T_enu_b = T_enu_r @ inv(T_b_r)``.
-    """
-    T_enu_radar = sequence.poses("radar").interpolate(np.asarray(t_us, dtype=np.int64))
-    if pose_frame == "applanix":
-        T_enu_radar = T_enu_radar @ np.linalg.inv(sequence.calib.T_applanix_radar)
-    return Trajectory(t_us=np.asarray(t_us, dtype=np.int64), T_world_sensor=T_enu_radar)
-
-
 def resolve_device(name: str | None) -> torch.device:
     """``None``/``auto``: CUDA when present, else CPU."""
     if name in (None, "auto"):

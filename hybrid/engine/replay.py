@@ -8,7 +8,8 @@ streaming ones. Ground truth is never read here: the first pose is the caller's 
 (:func:`hybrid.engine.initial_pose.initial_pose`).
 
 The incremental (ISAM2) trajectory is the engine's own; the batch trajectory is the
-Levenberg-Marquardt smoother over the same measurements (:func:`batch_smooth`).
+Levenberg-Marquardt smoother over the same measurements
+(:func:`hybrid.engine.smoothing.smooth_measurements`, the batch path evaluate uses too).
 
 An unreadable radar scan or camera image is skipped, as a live system would lose the message:
 a lost scan is a dropped scan (the interval is propagated with the IMU), a lost image leaves
@@ -18,23 +19,23 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import time
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
-from graphs.config import GraphConfig, SolverKind
-from graphs.smoother import run_smoother
-from graphs.types import GnssFix, ImuSamples, RelativePoseMeasurement, SmootherResult
+from graphs.config import GraphConfig
+from graphs.types import GnssFix, RelativePoseMeasurement, SmootherResult
 from hybrid.bridge import network_to_measurement
 from hybrid.data.frames import build_frames
 from hybrid.data.sequence import BoreasSequence
-from hybrid.errors import ConfigError, DataError, GraphError
 from hybrid.engine.estimator import Estimator, EstimatorOptions, PoseEstimate
+from hybrid.engine.inference import compose_open_loop
 from hybrid.engine.initial_pose import gnss_start_graph, initial_pose
-from hybrid.engine.smoothing import initial_state, move_result, pose_frame_extrinsic
+from hybrid.engine.smoothing import (GnssOptions, gnss_fixes, imu_samples, pose_frame_extrinsic,
+                                     sequence_graph_config, smooth_measurements)
 from hybrid.engine.sources import RelativePoses
+from hybrid.errors import ConfigError, DataError
 from hybrid.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -205,22 +206,6 @@ def replay_sequence(seq: BoreasSequence, model, cfg, T_w_b0: np.ndarray,
                   graph_seconds=float(sum(e.graph_s for e in out)))
 
 
-def batch_smooth(replay: Replay, imu: ImuSamples | None, fixes: list[GnssFix], graph_cfg: GraphConfig,
-                 gravity_mps2: float) -> tuple[SmootherResult, float]:
-    """Levenberg-Marquardt over the replay's measurements (+ IMU, GNSS) from the same first state
-    as the engine's; returns the result and the seconds it took."""
-    stamps = replay.state_t_us
-    init = initial_state(int(stamps[0]), replay.T_w_b0, replay.measurements[0], graph_cfg)
-    cfg = dataclasses.replace(graph_cfg, solver=SolverKind.BATCH)
-    fixes = [f for f in fixes if stamps[0] <= f.t_us <= stamps[-1]]
-    t0 = time.perf_counter()
-    try:
-        res = run_smoother(stamps, replay.measurements, imu, fixes, init, cfg, gravity_mps2)
-    except ValueError as err:
-        raise GraphError(f"{replay.sequence}: batch smoothing failed: {err}") from err
-    return res, time.perf_counter() - t0
-
-
 @dataclass(frozen=True)
 class RunEstimate:
     """One smoothed trajectory of a sequence.
@@ -249,14 +234,6 @@ class SequenceEstimate:
     runs: dict[str, RunEstimate]
 
 
-def _gnss_lever_arm(seq: BoreasSequence, cfg: GraphConfig) -> GraphConfig:
-    """A simulated sequence records its antenna lever arm; real files state it in calib docs."""
-    arm = (seq.metadata.get("gnss", {}) or {}).get("lever_arm_b_m")
-    if arm is None or seq.gnss() is None:
-        return cfg
-    return dataclasses.replace(cfg, gnss_lever_arm_m=tuple(float(a) for a in arm))
-
-
 def estimate_sequence(seq: BoreasSequence, model, cfg, mode: str = "batch", use_gnss: bool = False,
                       initial: str | None = None, device="cpu", progress: bool = False,
                       gnss_options=None) -> SequenceEstimate:
@@ -266,16 +243,11 @@ def estimate_sequence(seq: BoreasSequence, model, cfg, mode: str = "batch", use_
     The first pose is ``initial`` (:func:`hybrid.engine.initial_pose.initial_pose`; default identity, and the first GNSS
     fix with its track heading for the GNSS run, whose world is ENU).
     """
-    from hybrid.constants import GRAVITY_MPS2
-    from hybrid.engine.inference import compose_open_loop
-    from hybrid.engine.smoothing import GnssOptions, gnss_fixes
-
     if mode not in ("batch", "incremental"):
         raise ConfigError(f"mode {mode!r}: expected 'batch' or 'incremental'")
-    graph = _gnss_lever_arm(seq, cfg.graph)
-    imu = seq.imu_body()
-    gravity = GRAVITY_MPS2 if imu.gravity_included else 0.0
-    samples = ImuSamples(imu.t_us, imu.acc, imu.omega)
+    gnss_options = gnss_options or GnssOptions()
+    graph = sequence_graph_config(cfg.graph, seq, not gnss_options.derive)
+    samples, gravity = imu_samples(seq)
     T_b_r = seq.calib.T_applanix_radar
     fixes: list[GnssFix] = []
     if use_gnss:
@@ -283,7 +255,7 @@ def estimate_sequence(seq: BoreasSequence, model, cfg, mode: str = "batch", use_
             log.warning("%s: no applanix/gnss.csv and no ground truth to derive fixes from: no "
                         "GNSS run", seq.name)
         else:
-            fixes = gnss_fixes(seq, gnss_options or GnssOptions())
+            fixes = gnss_fixes(seq, gnss_options)
     replay = replay_sequence(seq, model, cfg, initial_pose(initial), graph_cfg=graph,
                              device=device, progress=progress)
     runs: dict[str, RunEstimate] = {}
@@ -294,8 +266,8 @@ def estimate_sequence(seq: BoreasSequence, model, cfg, mode: str = "batch", use_
                       gnss_start_graph(graph, fixes) if start == "gnss" else graph))
     for name, T_w_b0, fx, g in plans:
         if mode == "batch":
-            res, secs = batch_smooth(dataclasses.replace(replay, T_w_b0=T_w_b0), samples, fx, g,
-                                     gravity)
+            res, secs = smooth_measurements(replay.sequence, replay.state_t_us, replay.measurements,
+                                            samples, fx, T_w_b0, g, gravity)
         elif name == "smoothed":
             res, secs = replay.smoothed(), replay.graph_seconds
         else:
@@ -306,21 +278,3 @@ def estimate_sequence(seq: BoreasSequence, model, cfg, mode: str = "batch", use_
         runs[name] = RunEstimate(res, traj, T_w_b0, fx, secs)
     open_loop = compose_open_loop(replay.rel.frames, replay.rel.pose, T_w_0=replay.T_w_b0 @ T_b_r)
     return SequenceEstimate(replay, open_loop, runs)
-
-
-def anchor_to_ground_truth(est: SequenceEstimate, T_gt_b0: np.ndarray) -> SequenceEstimate:
-    """For evaluation only: the open loop and the runs without GNSS moved rigidly into the
-    ground truth's world, ``A = T_gt_b0 inv(T_w_b0)`` (their first given pose onto the true one);
-    a GNSS run is already in ENU and stays."""
-    A = T_gt_b0 @ np.linalg.inv(est.replay.T_w_b0)
-    runs = {}
-    for name, r in est.runs.items():
-        if r.gnss_fixes:
-            runs[name] = r
-            continue
-        B = T_gt_b0 @ np.linalg.inv(r.T_w_b0)
-        runs[name] = dataclasses.replace(
-            r, result=move_result(r.result, B),
-            trajectory=Trajectory(t_us=r.trajectory.t_us, T_world_sensor=B @ r.trajectory.T_world_sensor))
-    ol = Trajectory(t_us=est.open_loop.t_us, T_world_sensor=A @ est.open_loop.T_world_sensor)
-    return SequenceEstimate(est.replay, ol, runs)

@@ -34,20 +34,21 @@ import numpy as np
 from hybrid.checkpoint import effective_config, load_model
 from hybrid.config import Config, config_to_dict
 from hybrid.configio import to_yaml
+from hybrid.consistency import (fit_correlated_errors, frame_error_autocorrelation, pose_consistency,
+                                relative_pose_consistency)
 from hybrid.constants import US_PER_S
 from hybrid.data.sequence import BoreasSequence, find_sequences
-from hybrid.errors import DataError
-from hybrid.outdir import check_output_dir, clear_outputs, write_output_text
-from hybrid.geometry import inverse
-from hybrid.metrics import evaluate_trajectory
-from hybrid.engine.inference import ground_truth_trajectory, resolve_device
+from hybrid.engine.inference import resolve_device
 from hybrid.engine.initial_pose import initial_pose as initial_pose_of
 from hybrid.engine.replay import replay_sequence
-from hybrid.engine.smoothing import (GnssOptions, fit_correlated_errors, frame_error_autocorrelation,
-                                       pose_errors, pose_nees, relative_pose_consistency, smooth,
-                                       state_stamps, truth_and_open_loop)
+from hybrid.engine.smoothing import GnssOptions, state_stamps
 from hybrid.engine.sources import (RelativePoses, load_relative_poses, save_relative_poses,
-                                     source_id)
+                                   source_id)
+from hybrid.errors import DataError
+from hybrid.evaluation import ground_truth_trajectory, smooth, truth_and_open_loop
+from hybrid.geometry import inverse
+from hybrid.metrics import evaluate_trajectory
+from hybrid.outdir import check_output_dir, clear_outputs, write_output_text
 from hybrid.report import NEES_NOTE, markdown_table
 
 log = logging.getLogger(__name__)
@@ -58,16 +59,6 @@ BASELINES = ("radar-icp", "kiss-icp", "mean-motion", "imu")
 # Fixed 1-sigma of the ICP baselines' relative poses (radar-icp, kiss-icp) [t(3) m, r(3) rad]:
 # the tolerance its tests state for clear weather (0.3 m, 0.5 deg), z/roll/pitch unobserved.
 ICP_SIGMAS = np.array([0.3, 0.3, 0.5, np.radians(1.0), np.radians(1.0), np.radians(0.5)])
-
-
-def coverage(result, gt_body: np.ndarray, skip_first: int = 1) -> dict[str, float]:
-    """Fraction of per-component pose errors inside the 1σ and 2σ of the marginals
-    (Gaussian: 0.683 and 0.954)."""
-    errs = pose_errors(result, gt_body, skip_first)
-    if not errs:
-        return {"cov_1sigma": float("nan"), "cov_2sigma": float("nan")}
-    z = np.concatenate([np.abs(e) / np.sqrt(np.diag(cov)) for e, cov in errs])
-    return {"cov_1sigma": float(np.mean(z <= 1.0)), "cov_2sigma": float(np.mean(z <= 2.0))}
 
 
 def _icp_relative_poses(seq: BoreasSequence, cfg: Config) -> RelativePoses:
@@ -273,7 +264,7 @@ def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str =
         out["open_loop"]["error_acf"] = [None if not np.isfinite(a) else float(a) for a in acf]
         out["open_loop"]["frame_dt_s"] = float(np.median([(f.t1_us - f.t0_us) / US_PER_S for f in rel.frames]))
     for name, run in runs.items():
-        stats = {"nees": pose_nees(run.smoothed_result, gt_body), **coverage(run.smoothed_result, gt_body)}
+        stats = pose_consistency(run.smoothed_result, gt_body)
         if run.gnss_fixes:  # fixes the innovation gate kept out (graphs/gnss_gate.py)
             stats["gnss_fixes"], stats["gnss_rejected"] = len(run.gnss_fixes), run.smoothed_result.gnss_rejected
         out[name] = record(name, run.smoothed, stats)

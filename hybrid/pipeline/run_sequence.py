@@ -27,15 +27,16 @@ import numpy as np
 
 from hybrid import viewer
 from hybrid.checkpoint import load_model
+from hybrid.consistency import pose_consistency, relative_pose_consistency
 from hybrid.constants import US_PER_S
 from hybrid.data.sequence import BoreasSequence
+from hybrid.engine.inference import resolve_device
 from hybrid.errors import CheckpointError
+from hybrid.evaluation import anchor_to_ground_truth, ground_truth_trajectory
 from hybrid.geometry import inverse
 from hybrid.metrics import evaluate_trajectory
 from hybrid.outdir import check_output_dir, clear_outputs, remove_stale_temps, write_output_text
 from hybrid.pipeline import plots
-from hybrid.engine.inference import ground_truth_trajectory, resolve_device
-from hybrid.engine.smoothing import pose_nees, relative_pose_consistency
 from hybrid.report import format_comparison
 
 log = logging.getLogger(__name__)
@@ -111,7 +112,7 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     written in that frame and metrics.json says that no error can be computed.
     """
     from hybrid.configio import to_yaml
-    from hybrid.engine.replay import anchor_to_ground_truth, estimate_sequence
+    from hybrid.engine.replay import estimate_sequence
 
     if rerun_path is not None:
         viewer.require_rerun()
@@ -166,7 +167,7 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
         else:
             run = est.runs[name]
             if gt is not None:
-                stats["nees"] = pose_nees(run.result, gt.T_world_sensor @ inverse(T_b_r))
+                stats["nees"] = pose_consistency(run.result, gt.T_world_sensor @ inverse(T_b_r))["nees"]
             stats["graph_ms_per_frame"] = 1e3 * run.graph_seconds / n_frames
             if run.gnss_fixes:  # fixes the innovation gate kept out (graphs/gnss_gate.py)
                 stats["gnss_fixes"], stats["gnss_rejected"] = len(run.gnss_fixes), run.result.gnss_rejected

@@ -51,7 +51,8 @@ def compute(root: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     from hybrid.checkpoint import load_model
     from hybrid.data.sequence import BoreasSequence
     from hybrid.engine.replay import estimate_sequence
-    from hybrid.engine.smoothing import GnssOptions, smooth
+    from hybrid.engine.smoothing import GnssOptions
+    from hybrid.evaluation import smooth
     from hybrid.pipeline.evaluate import _Model, evaluate_sequence
     from hybrid.pipeline.run_sequence import run_sequence
 

@@ -1,6 +1,14 @@
 """The engine's code moves keep behaviour: run-sequence's paths (batch and incremental, with
 GNSS) and evaluate's network path give the stored poses, covariances and metrics to 1e-9
-(``reference_run.py``; the reference was written before the moves by ``make_reference.py``)."""
+(``reference_run.py``; the reference was written before the moves by ``make_reference.py``).
+
+One change is intended: evaluate and run-sequence now smooth through one batch path, and
+evaluate's GNSS run follows run-sequence's (the first pose and the GNSS start priors from every
+fix; before, evaluate took them from the fixes inside the states' span only, which on this
+drive, whose first fix is 0.12 s before the first radar state, moved the first pose by 1.8 m
+and the smoothed poses by up to 0.53 m). So evaluate's GNSS run is held to run-sequence's batch
+GNSS run of the reference (poses, covariances, drift, ATE, NEES) instead of its old numbers.
+"""
 from __future__ import annotations
 
 import json
@@ -12,6 +20,12 @@ import pytest
 from reference_run import REFERENCE_JSON, REFERENCE_NPZ, compute, strip_volatile
 
 TOL = 1e-9
+# evaluate's GNSS run is run-sequence's (see the module docstring)
+FOLLOWS = {"evaluate/smoothed_gnss/": "run_batch/smoothed_gnss/"}
+# metrics of evaluate's GNSS run held to run-sequence's; of the ones only evaluate reports, the
+# number of fixes inside the span stays its own, the coverage changes with the poses
+FOLLOWED_METRICS = ("kitti_2d", "kitti_3d", "t_err_pct", "r_err_deg_per_m", "r_err_deg_per_100m", "ate_m",
+                    "ate_anchored_m", "per_length", "nees", "gnss_rejected")
 
 
 def _assert_close(got, ref, where: str = "") -> None:
@@ -41,7 +55,10 @@ def test_poses_and_covariances_equal_the_reference(recomputed):
     with np.load(REFERENCE_NPZ) as ref:
         assert sorted(arrays) == sorted(ref.files)
         for key in ref.files:
-            got, want = np.asarray(arrays[key]), ref[key]
+            ref_key = key
+            for old, new in FOLLOWS.items():
+                ref_key = ref_key.replace(old, new)
+            got, want = np.asarray(arrays[key]), ref[ref_key]
             assert got.shape == want.shape, key
             if want.dtype.kind in "iu":
                 np.testing.assert_array_equal(got, want, err_msg=key)
@@ -51,4 +68,14 @@ def test_poses_and_covariances_equal_the_reference(recomputed):
 
 def test_metrics_equal_the_reference(recomputed):
     _, metrics = recomputed
-    _assert_close(strip_volatile(metrics), json.loads(REFERENCE_JSON.read_text()))
+    ref = json.loads(REFERENCE_JSON.read_text())
+    got = strip_volatile(metrics)
+    gnss, ref_gnss = got["evaluate"].pop("smoothed_gnss"), ref["evaluate"].pop("smoothed_gnss")
+    _assert_close(got, ref)
+    assert sorted(gnss) == sorted(ref_gnss)
+    run = ref["run_sequence_batch"]["smoothed_gnss"]
+    for key in ref_gnss:
+        if key in ("cov_1sigma", "cov_2sigma"):
+            assert 0.0 <= gnss[key] <= 1.0
+            continue
+        _assert_close(gnss[key], run[key] if key in FOLLOWED_METRICS else ref_gnss[key], key)

@@ -13,7 +13,8 @@ from hybrid.cli import main
 from hybrid.data.frames import build_frames
 from hybrid.data.gnss import GnssFixes, read_gnss_csv, write_gnss_csv
 from hybrid.data.sequence import BoreasSequence
-from hybrid.engine.smoothing import GnssOptions, smooth
+from hybrid.engine.smoothing import GnssOptions
+from hybrid.evaluation import smooth
 from hybrid.engine.sources import perturbed_ground_truth
 from tiny import tiny_config
 

@@ -15,7 +15,9 @@ from hybrid.data.frames import build_frames
 from hybrid.data.sequence import BoreasSequence
 from hybrid.pipeline.evaluate import evaluate
 from hybrid.metrics import evaluate_trajectory
-from hybrid.engine.smoothing import GnssOptions, pose_nees, relative_pose_consistency, smooth
+from hybrid.consistency import pose_consistency, relative_pose_consistency
+from hybrid.engine.smoothing import GnssOptions
+from hybrid.evaluation import smooth
 from hybrid.engine.sources import perturbed_ground_truth
 from hybrid.geometry import inverse, make_pose
 from hybrid.trajectory import read_boreas_odometry, read_frame, read_tum
@@ -94,7 +96,7 @@ def test_perturbed_ground_truth_smoothing_beats_open_loop(long_tiny_sequence):
         for acc, traj in ((open_t, out.open_loop), (smooth_t, out.smoothed)):
             res = evaluate_trajectory("x", traj, seq.root, seq.calib.T_applanix_radar)
             acc.append(res.kitti("2d").t_err_pct)
-        nees.append(pose_nees(out.smoothed_result, gt_body))
+        nees.append(pose_consistency(out.smoothed_result, gt_body)["nees"])
     assert np.mean(smooth_t) < np.mean(open_t), (open_t, smooth_t)
     assert 0.5 * 6 <= np.mean(nees) <= 2.0 * 6, nees
 
@@ -133,7 +135,7 @@ def test_frame_error_autocorrelation_recovers_a_gauss_markov_error(long_tiny_seq
     autocorrelation follows c phi^lag and the fit returns (c, tau); independent errors give ~0."""
     import dataclasses
 
-    from hybrid.engine.smoothing import fit_correlated_errors, frame_error_autocorrelation
+    from hybrid.consistency import fit_correlated_errors, frame_error_autocorrelation
     from hybrid.engine.sources import RelativePoses
 
     cfg = tiny_config()
@@ -166,7 +168,7 @@ def test_frame_error_autocorrelation_stops_at_gaps(long_tiny_sequence):
     alternating error signs are fully correlated inside a run and anti-correlated across."""
     import dataclasses
 
-    from hybrid.engine.smoothing import frame_error_autocorrelation
+    from hybrid.consistency import frame_error_autocorrelation
     from hybrid.engine.sources import RelativePoses
 
     cfg = tiny_config()
