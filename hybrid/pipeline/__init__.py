@@ -1,1 +1,2 @@
-"""End-to-end pipeline: network inference over sequences, smoothing, evaluation, streaming."""
+"""The commands: ``hybrid run-sequence`` (run_sequence.py), ``hybrid evaluate`` (evaluate.py)
+and their plots (plots.py); the estimation itself is :mod:`hybrid.engine`."""
