@@ -111,7 +111,6 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     ``identity`` by default, ``gnss``, or 12 numbers). Without ground truth the trajectories are
     written in that frame and metrics.json says that no error can be computed.
     """
-    from hybrid.configio import to_yaml
     from hybrid.engine.replay import estimate_sequence
 
     if rerun_path is not None:
@@ -151,26 +150,55 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
         "network_ms_per_frame": 1e3 * rp.network_seconds / n_frames,
         "ground_truth": has_gt,
     }
-    # One result record per trajectory: both Boreas protocols, ATE, consistency; it also writes
-    # the files (each with its ground truth beside it) the numbers are computed on.
+    files = _write_results(out_dir, seq, est, cfg, gt, metrics)
+    shown = _shown_trajectories(est, gt)
+    files += _plot_run(out_dir / "plots", seq, est, gt, metrics, shown)
+    if gt is not None:
+        body, length = format_comparison(metrics), gt.path_length_m()
+    else:
+        body, length = NO_GT, est.open_loop.path_length_m()
+    if rerun_path is not None:
+        files.append(viewer.write_recording(rerun_path, *viewer.records_from_run(
+            seq, rel.frames, cfg.data, shown, capture, est.runs["smoothed"].result), title=seq.name))
+    table = (f"{seq.name} ({seq.weather}), {n_frames} frames, {length:.0f} m, mode {mode}\n\n"
+             + body + f"\n\nwritten to {out_dir}")
+    return RunSummary(metrics=metrics, table=table, out_dir=out_dir, files=files)
+
+
+def _stats(name: str, est, cfg, gt, n_frames: int, T_b_r: np.ndarray) -> dict[str, Any]:
+    """The statistics beside trajectory ``name``'s errors: the open loop's per-frame
+    consistency, a smoothed run's NEES, graph time and GNSS fixes."""
+    stats: dict[str, Any] = {}
+    rel = est.replay.rel
+    if name == "open_loop":
+        if gt is not None:
+            stats.update(relative_pose_consistency(rel, cfg.graph))
+        return stats
+    run = est.runs[name]
+    if gt is not None:
+        stats["nees"] = pose_consistency(run.result, gt.T_world_sensor @ inverse(T_b_r))["nees"]
+    stats["graph_ms_per_frame"] = 1e3 * run.graph_seconds / n_frames
+    if run.gnss_fixes:  # fixes the innovation gate kept out (graphs/gnss_gate.py)
+        stats["gnss_fixes"], stats["gnss_rejected"] = len(run.gnss_fixes), run.result.gnss_rejected
+    return stats
+
+
+def _write_results(out_dir: Path, seq: BoreasSequence, est, cfg, gt, metrics: dict[str, Any]
+                   ) -> list[Path]:
+    """One result record per trajectory into ``metrics`` (both Boreas protocols, ATE,
+    consistency), and the files: each trajectory with its ground truth beside it (the numbers
+    are computed on those), the marginal covariances, metrics.json, config.yaml."""
+    from hybrid.configio import to_yaml
+
+    T_b_r = seq.calib.T_applanix_radar
     estimates = {"open_loop": est.open_loop, **{name: run.trajectory for name, run in est.runs.items()}}
-    traj_dir, plot_dir = out_dir / "trajectories", out_dir / "plots"
+    traj_dir = out_dir / "trajectories"
     clear_outputs(out_dir, RUN_OUTPUTS)  # an earlier run's files must not stand beside these
-    for folder in (out_dir, traj_dir, plot_dir):  # temp files of a killed earlier run
+    for folder in (out_dir, traj_dir, out_dir / "plots"):  # temp files of a killed earlier run
         remove_stale_temps(folder)
     files: list[Path] = []
     for name, traj in estimates.items():
-        stats: dict[str, Any] = {}
-        if name == "open_loop":
-            if gt is not None:
-                stats.update(relative_pose_consistency(rel, cfg.graph))
-        else:
-            run = est.runs[name]
-            if gt is not None:
-                stats["nees"] = pose_consistency(run.result, gt.T_world_sensor @ inverse(T_b_r))["nees"]
-            stats["graph_ms_per_frame"] = 1e3 * run.graph_seconds / n_frames
-            if run.gnss_fixes:  # fixes the innovation gate kept out (graphs/gnss_gate.py)
-                stats["gnss_fixes"], stats["gnss_rejected"] = len(run.gnss_fixes), run.result.gnss_rejected
+        stats = _stats(name, est, cfg, gt, metrics["frames"], T_b_r)
         result = evaluate_trajectory(name, traj, seq.root, T_b_r, ground_truth=gt, stats=stats)
         metrics[name] = result.to_dict()
         if not result.protocols and result.ate is None:
@@ -181,14 +209,25 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
                                     run.result.cov_rot_trans))
     files.append(write_output_text(out_dir / "metrics.json", json.dumps(metrics, indent=2)))
     files.append(write_output_text(out_dir / "config.yaml", to_yaml(cfg)))
+    return files
 
-    base = est.runs["smoothed"]
-    shown = {"open loop": est.open_loop, "smoothed": base.trajectory}
+
+def _shown_trajectories(est, gt) -> dict[str, Any]:
+    """The trajectories the plots and the recording show, by label."""
+    shown = {"open loop": est.open_loop, "smoothed": est.runs["smoothed"].trajectory}
     if gt is not None:
         shown = {"ground truth": gt, **shown}
-    gnss_xy = None
     if "smoothed_gnss" in est.runs:
         shown["smoothed + GNSS"] = est.runs["smoothed_gnss"].trajectory
+    return shown
+
+
+def _plot_run(plot_dir: Path, seq: BoreasSequence, est, gt, metrics: dict[str, Any],
+              shown: dict[str, Any]) -> list[Path]:
+    """Top-down trajectories, errors per segment length, attention masks, covariance ellipses."""
+    files: list[Path] = []
+    gnss_xy = None
+    if "smoothed_gnss" in est.runs:
         gnss_xy = np.array([f.pos_enu[:2] for f in est.runs["smoothed_gnss"].gnss_fixes]).reshape(-1, 2)
     files.append(plots.plot_trajectories(plot_dir / "trajectories.png", shown, gnss_xy,
                                          f"{seq.name} ({seq.weather})"))
@@ -196,23 +235,15 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
         files.append(plots.plot_segment_errors(
             plot_dir / "segment_errors.png",
             {k: metrics[k] for k in ("open_loop", "smoothed", "smoothed_gnss") if k in metrics}))
+    rel = est.replay.rel
     if rel.masks:
         t0_us = np.array([f.t0_us for f in rel.frames])
         files.append(plots.plot_masks(plot_dir / "attention_masks.png", rel.masks,
                                       (t0_us - t0_us[0]) / US_PER_S, rel.flags))
     if gt is not None:
+        base = est.runs["smoothed"]
         res = base.result
         files.append(plots.plot_covariance_ellipses(plot_dir / "covariance_ellipses.png", gt,
                                                     base.trajectory, res.cov_rot_trans,
                                                     res.T_w_b[:, :3, :3]))
-        body = format_comparison(metrics)
-        length = gt.path_length_m()
-    else:
-        body = NO_GT
-        length = est.open_loop.path_length_m()
-    if rerun_path is not None:
-        files.append(viewer.write_recording(rerun_path, *viewer.records_from_run(
-            seq, rel.frames, cfg.data, shown, capture, base.result), title=seq.name))
-    table = (f"{seq.name} ({seq.weather}), {n_frames} frames, {length:.0f} m, mode {mode}\n\n"
-             + body + f"\n\nwritten to {out_dir}")
-    return RunSummary(metrics=metrics, table=table, out_dir=out_dir, files=files)
+    return files
