@@ -82,7 +82,7 @@ class EstimatorOptions:
             preintegration then uses ``GRAVITY_MPS2``, else 0).
         gnss_lever_arm_m: antenna position in the body frame [m]; None: the graph config's.
         initial_vel_w: velocity at the first state [m/s] (world); None: from the first relative
-            pose, as ``hybrid.engine.smoothing.smooth`` does.
+            pose, as the batch path does (:func:`hybrid.engine.smoothing.smooth_measurements`).
         max_pending_s: radar scans may wait at most this long [s] for IMU/camera; more is a
             :class:`SyncError` (an IMU stream that stopped), which keeps memory bounded.
         timing_history: how many per-frame timings :attr:`Estimator.timings` keeps.
