@@ -59,8 +59,8 @@ MAX_INITIAL_VEL_SIGMA_MPS = 1.0
 def initial_state(t_us: int, T_w_b0: np.ndarray, first: RelativePoseMeasurement,
                   graph_cfg: GraphConfig) -> InitialState:
     """The smoother's first state: ``T_w_b0`` with the velocity of the first relative pose
-    (``R_w_b0 t_01 / dt``; no ground-truth velocity is used). Shared by :func:`smooth_measurements` and the
-    streaming :class:`hybrid.engine.estimator.Estimator`.
+    (``R_w_b0 t_01 / dt``; no ground-truth velocity is used). Shared by
+    :func:`smooth_measurements` and the streaming :class:`hybrid.engine.estimator.Estimator`.
 
     The velocity prior is as uncertain as that relative pose: its translation sigma (largest
     axis, as the graph uses the covariance) over ``dt``, with ``graph.prior_vel_sigma_mps``
