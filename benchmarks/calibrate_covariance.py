@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT))
 
 from hybrid.data.sequence import BoreasSequence, find_sequences  # noqa: E402
 from hybrid.errors import HybridError  # noqa: E402
-from hybrid.pipeline.evaluate import _Model  # noqa: E402
+from hybrid.pipeline.evaluate import _Model  # noqa: E402  (the front end as hybrid evaluate runs it)
 
 AXES = ("x", "y", "z", "roll", "pitch", "yaw")
 CHI2_1_MEDIAN = 0.4549

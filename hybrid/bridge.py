@@ -1,4 +1,5 @@
-"""THE conversion point between the network's pose/covariance and GTSAM's (house rule 7).
+"""THE conversion point between the network's pose/covariance and GTSAM's: no other module
+reorders covariance components, so the two orders cannot be mixed up elsewhere.
 
 Network side: a relative pose of the *radar* frame as ``[x, y, z, roll, pitch, yaw]`` (6,)
 (``R = Rz(yaw) Ry(pitch) Rx(roll)``, metres and radians) with a (6, 6) covariance in that same
@@ -20,7 +21,7 @@ This module imports numpy, gtsam-free ``graphs.types`` and ``hybrid.geometry``; 
 """
 from __future__ import annotations
 
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
@@ -99,6 +100,13 @@ def swap_blocks(cov: np.ndarray) -> np.ndarray:
     Jacobian: for per-component sigma floors that GTSAM's order names."""
     cov = np.asarray(cov, dtype=float)
     return cov[np.ix_(_T_R_TO_ROT_TRANS, _T_R_TO_ROT_TRANS)]
+
+
+def network_measures(model_cfg: Any) -> dict[str, bool]:
+    """What a RaCI-Net measures, as :func:`network_to_measurement` takes it: its rotation unless
+    it is the integrated gyro's (``ModelConfig.rotation_from_gyro``), and only the radar's plane
+    without the camera."""
+    return {"rotation_measured": not model_cfg.rotation_from_gyro, "planar": not model_cfg.use_camera}
 
 
 def network_to_measurement(pose_r: np.ndarray, cov_t_rpy_r: np.ndarray, T_b_r: np.ndarray,

@@ -82,7 +82,7 @@ def rotate_image(image: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
                          align_corners=True)[:, 0]
 
 
-def _foreground(image: torch.Tensor, window: torch.Tensor) -> torch.Tensor:
+def foreground(image: torch.Tensor, window: torch.Tensor) -> torch.Tensor:
     """Returns above the noise floor of the ring, zero-mean over the ring, times the window."""
     inside = window > 0.5
     ring = image[:, inside]  # (B, M)
@@ -94,7 +94,7 @@ def _foreground(image: torch.Tensor, window: torch.Tensor) -> torch.Tensor:
     return (fg - mean) * window
 
 
-def _parabola(left: torch.Tensor, mid: torch.Tensor, right: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def parabola_peak(left: torch.Tensor, mid: torch.Tensor, right: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Vertex offset in (-0.5, 0.5) px and the (positive) curvature of the parabola through 3 values."""
     curv = (left - 2.0 * mid + right).neg().clamp_min(_EPS)
     offset = (0.5 * (right - left) / curv).clamp(-0.5, 0.5)
@@ -124,7 +124,7 @@ def correlation_translation(scan_k: torch.Tensor, scan_k1: torch.Tensor, yaw: to
         a = scan_k.reshape(-1, px, px).float()
         b = rotate_image(scan_k1.reshape(-1, px, px).float(), yaw.reshape(-1).float())
         window = ring_window(px, res_m, min_range_m, max_range_m, device=a.device)
-        a, b = _foreground(a, window), _foreground(b, window)
+        a, b = foreground(a, window), foreground(b, window)
         n = 2 * px
         fa = torch.fft.rfft2(a, s=(n, n))
         fb = torch.fft.rfft2(b, s=(n, n))
@@ -141,8 +141,8 @@ def correlation_translation(scan_k: torch.Tensor, scan_k1: torch.Tensor, yaw: to
         rows = torch.arange(sub.shape[0], device=sub.device)
         up, down = sub[rows, i - 1, j], sub[rows, i + 1, j]
         left, right = sub[rows, i, j - 1], sub[rows, i, j + 1]
-        d_row, c_row = _parabola(up, peak, down)
-        d_col, c_col = _parabola(left, peak, right)
+        d_row, c_row = parabola_peak(up, peak, down)
+        d_col, c_col = parabola_peak(left, peak, right)
         shift_row = (i - 1 - reach).float() + d_row
         shift_col = (j - 1 - reach).float() + d_col
         # corr[d] peaks at d = t in pixels: +1 row is -res in x, +1 column is +res in y

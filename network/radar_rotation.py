@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
-from network.radar_correlation import MIN_RANGE_M, _foreground, _parabola, ring_window, rotate_image
+from network.radar_correlation import MIN_RANGE_M, foreground, parabola_peak, ring_window, rotate_image
 from network.shapes import check_shape
 
 N_ANGLES = 720  # polar bins over [0, pi) (the magnitude of a real image's spectrum is symmetric)
@@ -95,7 +95,7 @@ def spectral_rotation(scan_k: torch.Tensor, scan_k1: torch.Tensor, yaw_ref: torc
         ref = yaw_ref.reshape(-1).float()
         b = rotate_image(scan_k1.reshape(-1, px, px).float(), ref)
         window = ring_window(px, res_m, min_range_m, max_range_m, device=a.device)
-        a, b = _foreground(a, window), _foreground(b, window)
+        a, b = foreground(a, window), foreground(b, window)
         grid = _polar_grid(PAD * px, a.device)
         pa, pb = _polar_spectrum(a, grid), _polar_spectrum(b, grid)
         # circular correlation over the angle, summed over the radii: c[s] = Σ pa(θ + s) pb(θ)
@@ -106,7 +106,7 @@ def spectral_rotation(scan_k: torch.Tensor, scan_k1: torch.Tensor, yaw_ref: torc
         inner = near[:, 1:-1]
         peak, arg = inner.max(dim=-1)
         rows = torch.arange(near.shape[0], device=near.device)
-        offset, _ = _parabola(near[rows, arg], peak, near[rows, arg + 2])
+        offset, _ = parabola_peak(near[rows, arg], peak, near[rows, arg + 2])
         shift = (arg - reach).float() + offset  # in angle bins
         # |F| of b turned by +δ in the image is |F| of a: the spectrum's angle runs against the
         # image's yaw (rows grow along -x), so the residual is +shift bins

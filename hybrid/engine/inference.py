@@ -1,6 +1,6 @@
 """Run RaCI-Net over a whole sequence, in order, carrying the temporal state.
 
-The batched implementation of the engine's network step (:class:`hybrid.estimator.Estimator`),
+The batched implementation of the engine's network step (:class:`hybrid.engine.estimator.Estimator`),
 used by training validation: frames are fed in chunks of consecutive frames (each scan/image
 encoded once); the LSTM state and the encodings of the scan/image two chunks share are carried
 from chunk to chunk and reset after a gap (frames spanning a radar gap are dropped by the reader,
@@ -8,7 +8,7 @@ so the state would otherwise bridge an unseen interval). It gives the engine's o
 (``tests/test_engine.py``: relative poses to 1e-5, the same camera flags). With 2 CPU threads it
 is 4.3x faster than the engine's per-frame step with 2 threads, and about as fast as that step
 with 1 thread, which is what the replay uses (``benchmarks/bench_replay.py``, numbers in
-``hybrid.pipeline.replay.REPLAY_CPU_THREADS``).
+``hybrid.engine.replay.REPLAY_CPU_THREADS``).
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from hybrid.data.frames import EstimationFrame
 from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import DataError
 from hybrid.geometry import compose_relative, vec_to_pose
-from hybrid.pipeline.sources import RelativePoses
+from hybrid.engine.sources import RelativePoses
 from hybrid.trajectory import Trajectory
 from network.prior import frame_dt_from_stamps
 
@@ -30,7 +30,7 @@ def _to_device(item: dict, device: torch.device) -> dict:
     return {k: (v[None].to(device) if isinstance(v, torch.Tensor) else v) for k, v in item.items()}
 
 
-def _runs(frames: list[EstimationFrame]) -> list[tuple[int, int]]:
+def consecutive_runs(frames: list[EstimationFrame]) -> list[tuple[int, int]]:
     """[start, end) index ranges of consecutive frames (split where a frame follows a gap)."""
     runs, start = [], 0
     for i in range(1, len(frames) + 1):
@@ -55,7 +55,7 @@ def predict_sequence(model: torch.nn.Module, sequence: BoreasSequence | str,
     model.eval()
     poses, covs, flags = [], [], []
     masks: dict[str, list[np.ndarray]] = {}
-    runs = _runs(frames)
+    runs = consecutive_runs(frames)
     run_starts = {a for a, _ in runs}
     chunks = [(s, min(chunk, e - s)) for a, e in runs for s in range(a, e, chunk)]
     bar = None
@@ -111,18 +111,6 @@ def compose_open_loop(frames: list[EstimationFrame], pose_vec: np.ndarray,
         stamps.append(f.t1_us)
     T = compose_relative(np.eye(4) if T_w_0 is None else T_w_0, np.stack(rels))
     return Trajectory(t_us=np.asarray(stamps, dtype=np.int64), T_world_sensor=T)
-
-
-def ground_truth_trajectory(sequence: BoreasSequence, t_us: np.ndarray,
-                            pose_frame: str = "radar") -> Trajectory:
-    """Ground truth at radar stamps ``t_us`` from ``applanix/radar_poses.csv`` (interpolated).
-
-    ``pose_frame="applanix"`` maps it to the body frame: ``T_enu_b = T_enu_r @ inv(T_b_r)``.
-    """
-    T_enu_radar = sequence.poses("radar").interpolate(np.asarray(t_us, dtype=np.int64))
-    if pose_frame == "applanix":
-        T_enu_radar = T_enu_radar @ np.linalg.inv(sequence.calib.T_applanix_radar)
-    return Trajectory(t_us=np.asarray(t_us, dtype=np.int64), T_world_sensor=T_enu_radar)
 
 
 def resolve_device(name: str | None) -> torch.device:
