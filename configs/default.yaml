@@ -91,6 +91,8 @@ graph:  # factor graph (graphs/config.py GraphConfig; defaults shown)
   learned_cov_scale: 1.0
   learned_sigma_floor_rot_rad: 0.0
   learned_sigma_floor_trans_m: 0.0
+  between_sigma_z_m: 0.3            # planar front ends (a radar): z of each relative pose left to
+  between_sigma_tilt_rad: 0.05      # the IMU, and roll/pitch; null keeps the front end's own
   learned_error_correlation: 0.0    # share c of each learned covariance that is correlated in time
   learned_error_time_constant_s: 2.0  # tau of that share (Gauss-Markov error states; 0 c: none)
                                     # with c > 0, set batch_init_lag_s ~10 (full ISAM2 ~5x slower)

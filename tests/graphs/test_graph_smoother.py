@@ -306,3 +306,26 @@ def test_unknown_start_tilt_is_estimated_from_gravity():
     # (the synthetic odometry drifts 3.6 m over the 20 s even from the surveyed start)
     assert errors["estimated"] - errors["surveyed"] < 0.25, errors
     assert errors["held"] - errors["surveyed"] > 0.75, errors
+
+
+def test_measured_axes_decouple_what_the_front_end_did_not_see():
+    from graphs.factors import UNMEASURED_SIGMA_ROT_RAD, learned_covariance
+
+    cfg = GraphConfig(between_sigma_z_m=0.3, between_sigma_tilt_rad=0.05)
+    rng = np.random.default_rng(0)
+    A = rng.normal(0, 0.01, (6, 6))
+    cov = A @ A.T + 1e-4 * np.eye(6)
+    np.testing.assert_allclose(learned_covariance(cov, cfg), cov)  # a 3-D front end: as it is
+    planar = learned_covariance(cov, cfg, planar=True)
+    kept = [2, 3, 4]  # yaw, x, y: the joint block the radar measured is unchanged
+    np.testing.assert_allclose(planar[np.ix_(kept, kept)], cov[np.ix_(kept, kept)])
+    np.testing.assert_allclose(np.diag(planar)[[0, 1, 5]], [0.05**2, 0.05**2, 0.3**2])
+    for a in (0, 1, 5):
+        assert np.count_nonzero(planar[a]) == 1 and np.count_nonzero(planar[:, a]) == 1
+    trans_only = learned_covariance(cov, cfg, rotation_measured=False, planar=True)
+    np.testing.assert_allclose(np.diag(trans_only)[:3], UNMEASURED_SIGMA_ROT_RAD**2)
+    np.testing.assert_allclose(trans_only[3:5, 3:5], cov[3:5, 3:5])
+    # without the IMU nothing else could decide those axes: the front end's covariance stays
+    np.testing.assert_allclose(learned_covariance(cov, cfg, use_imu=False, rotation_measured=False,
+                                                  planar=True), cov)
+
