@@ -18,6 +18,23 @@ whose pull is a small fraction of ``δ`` itself. The measurement is ``yaw_ref + 
 of ``e`` reaches it as ``(1 - g) e`` with ``g`` the grid's gain near zero, which
 ``benchmarks/radar_rotation_quality.py`` measures.
 
+Two things bias the raw measurement, and :func:`radar_yaw` undoes both:
+
+* **The grid's pull towards the reference.** Whatever is fixed to the output grid after the turn
+  (the square pixel lattice, the ring mask, the FFT) is the same in both spectra and votes for a
+  residual of zero: one pass returns ``yaw_ref + (1 - L)(yaw - yaw_ref)`` with a leak ``L`` of
+  0.3-0.45 at 256 px x 0.5 m (0.12 at 512 px x 0.25 m) on simulated drives. Each further pass,
+  started from the previous answer, multiplies the leak by ``L`` again, so after ``n`` passes
+  the gyro error reaches the measurement as ``L^n`` of itself (3 passes: under 0.1) and the
+  result is a measurement of the radar's own.
+* **The scan's motion distortion.** The sweep takes 250 ms, so each azimuth is seen from its own
+  pose. Both scans carry the same distortion, but a static point changes azimuth between them
+  (parallax), which gives a displacement of ``(v T)^2 sin(a) / (2 pi r)`` along the motion: at
+  second order a rotation of about ``-(v T)^2 / (4 pi r^2)``, -0.04 deg per frame at 2 m per scan
+  (measured: error = -0.0043 deg/m^2 x step^2 on simulated drives). It is undone before this
+  module, by building both images with every azimuth moved to the scan's time
+  (``hybrid.data.radar.polar_to_cartesian_deskewed``, with the previous estimate's motion).
+
 Nothing here has weights or a gradient.
 """
 from __future__ import annotations
@@ -121,3 +138,56 @@ def model_rotation(radar_px: int, radar_res_m: float, radar_max_range_m: float, 
     ``radar_max_range_m``; 0: half the image side)."""
     max_range_m = radar_max_range_m or 0.5 * radar_px * radar_res_m
     return spectral_rotation(scan_k, scan_k1, yaw_ref, radar_res_m, MIN_RANGE_M, max_range_m)
+
+
+YAW_MIN_RANGE_M = 15.0  # near returns turn by a pixel only at large angles; from 15 m the yaw is sharper
+YAW_PASSES = 3  # passes of spectral_rotation, each from the last answer: the reference leaks as L^3
+# Per-frame sigma = YAW_SIGMA_PER_BLUNTNESS_RAD * (1 - sharpness), at least YAW_SIGMA_MIN_RAD:
+# the robust spread (1.4826 MAD) of the error per quartile of sharpness on the simulated
+# validation drives (benchmarks/radar_rotation_quality.py, deskewed 256 px x 0.5 m images).
+YAW_SIGMA_PER_BLUNTNESS_RAD = math.radians(0.25)
+YAW_SIGMA_MIN_RAD = math.radians(0.03)
+
+
+@dataclass
+class RadarYaw:
+    """Per frame: ``yaw`` ``(...)`` [rad] of ``T_k_k1``, its ``sigma`` ``(...)`` [rad] and the last
+    pass's ``sharpness`` ``(...)`` (see :class:`RotationFit`)."""
+
+    yaw: torch.Tensor
+    sigma: torch.Tensor
+    sharpness: torch.Tensor
+
+
+def yaw_sigma(sharpness: torch.Tensor) -> torch.Tensor:
+    """Per-frame sigma [rad] of :func:`radar_yaw` from its sharpness ``(...)``."""
+    return (YAW_SIGMA_PER_BLUNTNESS_RAD * (1.0 - sharpness)).clamp_min(YAW_SIGMA_MIN_RAD)
+
+
+def radar_yaw(scan_k: torch.Tensor, scan_k1: torch.Tensor, yaw_ref: torch.Tensor, res_m: float,
+              max_range_m: float, min_range_m: float = YAW_MIN_RANGE_M,
+              passes: int = YAW_PASSES) -> RadarYaw:
+    """The radar's own yaw of ``T_k_k1`` [rad], with a per-frame sigma.
+
+    :func:`spectral_rotation` run ``passes`` times, each pass turning scan k+1 by the previous
+    answer (the first by ``yaw_ref``), so that the reference reaches the result only as ``L^passes``
+    (module docstring). For a measurement free of motion distortion, pass deskewed images
+    (``hybrid.data.radar.polar_to_cartesian_deskewed``).
+
+    Args:
+        scan_k, scan_k1: ``(..., P, P)`` cartesian power images of scans k and k+1.
+        yaw_ref: ``(...)`` starting yaw [rad] (the integrated gyro's; 0 or a coarse search without
+            one: then use more passes, the pull is a third of the residual per pass).
+        res_m: image resolution [m/px].
+        max_range_m, min_range_m: the ring of ranges used [m].
+        passes: number of passes, >= 1.
+    Returns:
+        :class:`RadarYaw` of ``(...)`` tensors, computed without gradient.
+    """
+    if passes < 1:
+        raise ValueError(f"radar_yaw: passes must be >= 1, got {passes}")
+    yaw = yaw_ref
+    for _ in range(passes):
+        fit = spectral_rotation(scan_k, scan_k1, yaw, res_m, min_range_m, max_range_m)
+        yaw = fit.yaw
+    return RadarYaw(yaw, yaw_sigma(fit.sharpness), fit.sharpness)

@@ -277,3 +277,76 @@ def polar_to_cartesian(scan: RadarScan, cart_px: int, cart_res_m: float,
     polar[num_az] = polar[0]
     return cv2.remap(polar, bin_f, row_f, interpolation=cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+
+
+def polar_to_cartesian_deskewed(scan: RadarScan, cart_px: int, cart_res_m: float,
+                                velocity_mps: tuple[float, float], yaw_rate_radps: float,
+                                ref_t_us: int | None = None,
+                                zero_min_range: bool = True) -> np.ndarray:
+    """:func:`polar_to_cartesian` with every azimuth's returns moved to one reference time.
+
+    Azimuth ``a`` is measured at its own stamp ``t_a`` (the sweep takes a whole revolution, 250 ms
+    at 4 Hz). With the radar moving at constant planar velocity ``v`` and yaw rate ``ω`` (both in
+    the radar frame at the reference time: x forward, y right, yaw about z down), the radar pose
+    at ``t_a`` in the reference frame is ``T_ref_a = (R(ω dt), v dt)``, ``dt = t_a - t_ref``
+    (first order in ``dt``). An output pixel at ``p`` (reference time) is read from the polar
+    scan at ``p_a = R(-ω dt) (p - v dt)``; ``t_a`` is the stamp of ``p_a``'s azimuth, found by
+    two fixed-point steps (the correction moves a point by a fraction of a degree).
+
+    Args:
+        scan: the polar scan (its ``azimuth_t_us`` give each azimuth's time).
+        cart_px, cart_res_m: output image side [px] and resolution [m/px].
+        velocity_mps: ``(v_x, v_y)`` [m/s] of the radar in its own frame.
+        yaw_rate_radps: ``ω`` [rad/s] about the radar's z (down).
+        ref_t_us: the reference time [µs]; None: the scan stamp ``scan.t_us``.
+        zero_min_range: zero the first ``round(2.5 m / res)`` bins (Boreas convention).
+    Returns:
+        (P, P) float32 in [0, 1]; with zero motion the same image as :func:`polar_to_cartesian`
+        up to the interpolation of the azimuth (here linear in angle between the measured
+        encoder counts as well).
+    """
+    if cart_px < 1 or not cart_res_m > 0:
+        raise DataError(f"polar_to_cartesian_deskewed: need cart_px >= 1 and cart_res_m > 0 m, "
+                        f"got {cart_px}, {cart_res_m}")
+    num_az, num_bins = scan.power.shape
+    t_ref = float(scan.t_us if ref_t_us is None else ref_t_us)
+    encoder = scan.encoder.astype(np.int64)
+    rel = np.mod(encoder - encoder[0], RADAR_ENCODER_SIZE)  # counts swept since row 0
+    order = np.argsort(rel, kind="stable")
+    knots = np.append(rel[order], RADAR_ENCODER_SIZE).astype(np.float64)
+    rows = np.arange(num_az + 1, dtype=np.float64)
+    stamps = scan.azimuth_t_us[order].astype(np.float64)
+    # the wrap row (row A = row 0 turned once more) sits one mean azimuth period after the last
+    period_us = (stamps[-1] - stamps[0]) / max(num_az - 1, 1)
+    stamps = np.append(stamps, stamps[-1] + period_us)
+
+    centre = cart_px / 2.0 - 0.5
+    idx = np.arange(cart_px, dtype=np.float64)
+    x_ref = np.broadcast_to((centre - idx)[:, None] * cart_res_m, (cart_px, cart_px))
+    y_ref = np.broadcast_to((idx - centre)[None, :] * cart_res_m, (cart_px, cart_px))
+    vx, vy, w = float(velocity_mps[0]), float(velocity_mps[1]), float(yaw_rate_radps)
+
+    def row_of(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        counts = np.mod(np.arctan2(y, x), _TWO_PI) * (RADAR_ENCODER_SIZE / _TWO_PI)
+        return np.interp(np.mod(counts - encoder[0], RADAR_ENCODER_SIZE), knots, rows)
+
+    x_a, y_a = x_ref, y_ref
+    for _ in range(2):
+        dt_s = (np.interp(row_of(x_a, y_a), rows, stamps) - t_ref) * 1e-6
+        c, s = np.cos(w * dt_s), np.sin(w * dt_s)
+        dx, dy = x_ref - vx * dt_s, y_ref - vy * dt_s
+        x_a, y_a = c * dx + s * dy, -s * dx + c * dy  # R(-ω dt) (p - v dt)
+    row_f = row_of(x_a, y_a).astype(np.float32)
+    bin_f = ((np.hypot(x_a, y_a) - float(scan.range_offset_m)) / float(scan.range_res_m)).astype(np.float32)
+    bin_f[bin_f > num_bins - 1] = -1.0
+    used_bins = min(num_bins, int(np.ceil(float(bin_f.max()))) + 2)
+    power, valid = scan.power[order, :used_bins], scan.valid[order]
+    polar = np.empty((num_az + 1, used_bins), dtype=np.float32)
+    np.multiply(power, np.float32(1.0 / 255.0), out=polar[:num_az])
+    if not np.all(valid):
+        polar[:num_az][~valid] = 0.0
+    if zero_min_range:
+        polar[:, : int(round(RADAR_MIN_RANGE_M / scan.range_res_m))] = 0.0
+    polar[num_az] = polar[0]
+    return cv2.remap(polar, bin_f, row_f, interpolation=cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
