@@ -21,8 +21,8 @@ distortion's signature), and for the ``radar_yaw`` rows the NEES (mean of (err/s
 the sigma is right) and the share of errors within 2 sigma (95 % when Gaussian); ms per frame on
 this machine, one thread (deskewed rows: the two deskewed conversions included).
 
-``--oxford DIR`` adds the real Oxford Radar RobotCar pairs (no IMU: the ``from 0`` rows only;
-the motion for the deskew from the raw images' yaw and correlation).
+``--oxford DIR`` adds the real Oxford Radar RobotCar pairs (k, k+1) and (k, k+2) (no IMU: the
+``from 0`` rows only; the motion for the deskew from the raw images' yaw and correlation).
 """
 from __future__ import annotations
 
@@ -140,8 +140,8 @@ def measure_drive(sequence: Path, data_cfg, frames: int, px: int, res_m: float) 
     return DriveResult(sequence.name, np.array(true_yaw), np.array(step), series)
 
 
-def measure_oxford(root: Path, px: int, res_m: float) -> DriveResult:
-    """Real Oxford pairs (k, k+1): radar only, started from yaw 0."""
+def measure_oxford(root: Path, px: int, res_m: float, step: int) -> DriveResult:
+    """Real Oxford pairs (k, k + step): radar only, started from yaw 0."""
     from hybrid.data.layouts import open_recording
     from hybrid.data.layouts.base import average_bins
     from hybrid.data.layouts.oxford import ground_truth_pose, read_radar_odometry
@@ -153,23 +153,24 @@ def measure_oxford(root: Path, px: int, res_m: float) -> DriveResult:
     max_range_m = 0.5 * px * res_m
     names = ["radar_yaw, raw, from 0", "radar_yaw, deskewed, from 0"]
     series = {n: Series() for n in names}
-    true_yaw, step = [], []
-    for k in range(len(scans) - 1):
-        G = ground_truth_pose(gt, int(rec.stamps_us[k]), int(rec.stamps_us[k + 1]))
+    true_yaw, steps_m = [], []
+    for k in range(len(scans) - step):
+        j = k + step
+        G = ground_truth_pose(gt, int(rec.stamps_us[k]), int(rec.stamps_us[j]))
         true_yaw.append(float(np.arctan2(G[1, 0], G[0, 0])))
-        step.append(float(np.hypot(G[0, 2], G[1, 2])))
-        dt_s = float(rec.stamps_us[k + 1] - rec.stamps_us[k]) * 1e-6
+        steps_m.append(float(np.hypot(G[0, 2], G[1, 2])))
+        dt_s = float(rec.stamps_us[j] - rec.stamps_us[k]) * 1e-6
         raw = _timed(series["radar_yaw, raw, from 0"], lambda: _ry(
-            images[k], images[k + 1], 0.0, res_m, max_range_m, PASSES_FROM_ZERO))
+            images[k], images[j], 0.0, res_m, max_range_m, PASSES_FROM_ZERO))
 
         def live() -> tuple[float, float]:
-            t = correlation_translation(images[k], images[k + 1], torch.tensor(raw), res_m, MIN_RANGE_M,
+            t = correlation_translation(images[k], images[j], torch.tensor(raw), res_m, MIN_RANGE_M,
                                         max_range_m, MAX_SHIFT_M).translation.double().numpy()
             da = _deskewed(scans[k], px, res_m, t, raw, dt_s, int(rec.stamps_us[k]))
-            db = _deskewed(scans[k + 1], px, res_m, t, raw, dt_s, int(rec.stamps_us[k + 1]))
+            db = _deskewed(scans[j], px, res_m, t, raw, dt_s, int(rec.stamps_us[j]))
             return _ry(da, db, raw, res_m, max_range_m)
         _timed(series["radar_yaw, deskewed, from 0"], live)
-    return DriveResult(f"Oxford {root.name}", np.array(true_yaw), np.array(step), series)
+    return DriveResult(f"Oxford {root.name} (k, k+{step})", np.array(true_yaw), np.array(steps_m), series)
 
 
 def format_table(results: list[DriveResult]) -> str:
@@ -210,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         data_cfg = load_checkpoint(args.checkpoint).config.data
         results = [measure_drive(s, data_cfg, args.frames, args.px, args.res) for s in args.sequences]
         if args.oxford is not None:
-            results.append(measure_oxford(args.oxford, args.px, args.res))
+            results += [measure_oxford(args.oxford, args.px, args.res, step) for step in (1, 2)]
     except HybridError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

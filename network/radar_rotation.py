@@ -30,10 +30,12 @@ Two things bias the raw measurement, and :func:`radar_yaw` undoes both:
 * **The scan's motion distortion.** The sweep takes 250 ms, so each azimuth is seen from its own
   pose. Both scans carry the same distortion, but a static point changes azimuth between them
   (parallax), which gives a displacement of ``(v T)^2 sin(a) / (2 pi r)`` along the motion: at
-  second order a rotation of about ``-(v T)^2 / (4 pi r^2)``, -0.04 deg per frame at 2 m per scan
-  (measured: error = -0.0043 deg/m^2 x step^2 on simulated drives). It is undone before this
-  module, by building both images with every azimuth moved to the scan's time
-  (``hybrid.data.radar.polar_to_cartesian_deskewed``, with the previous estimate's motion).
+  second order a rotation of about ``-(v T)^2 / (4 pi r^2)`` (a least-squares fit of a rotation
+  to that field): -0.05 deg per frame for 2 m per scan and returns at 20 m. On simulated drives
+  the raw measurement's mean error is -0.03 to -0.06 deg/frame, and 0.00 +- 0.01 once both images
+  are built with every azimuth moved to the scan's time
+  (``hybrid.data.radar.polar_to_cartesian_deskewed``, with the motion a live system has: the
+  correlation's translation and the gyro's yaw rate; the true motion does no better).
 
 Nothing here has weights or a gradient.
 """
@@ -142,10 +144,14 @@ def model_rotation(radar_px: int, radar_res_m: float, radar_max_range_m: float, 
 
 YAW_MIN_RANGE_M = 15.0  # near returns turn by a pixel only at large angles; from 15 m the yaw is sharper
 YAW_PASSES = 3  # passes of spectral_rotation, each from the last answer: the reference leaks as L^3
-# Per-frame sigma = YAW_SIGMA_PER_BLUNTNESS_RAD * (1 - sharpness), at least YAW_SIGMA_MIN_RAD:
-# the robust spread (1.4826 MAD) of the error per quartile of sharpness on the simulated
-# validation drives (benchmarks/radar_rotation_quality.py, deskewed 256 px x 0.5 m images).
-YAW_SIGMA_PER_BLUNTNESS_RAD = math.radians(0.25)
+# Per-frame sigma = YAW_SIGMA_PER_BLUNTNESS_RAD_PER_M * res_m * (1 - sharpness), at least
+# YAW_SIGMA_MIN_RAD (benchmarks/radar_rotation_quality.py, deskewed images, simulated validation
+# drives val/fog-proc1000-s203 and val/overcast-demo20210902-1000-1000-s41). At 256 px x 0.5 m the
+# error's robust spread (1.4826 MAD) per quartile of sharpness was 0.25 deg x (1 - sharpness); its
+# tails (a few % of frames beyond 0.3 deg) made the NEES 1.25-2.1 with that, hence 0.33 deg. At
+# 512 px x 0.25 m the same sharpness came with about half the error (NEES 0.2 with 0.33 deg):
+# the sigma scales with the pixel.
+YAW_SIGMA_PER_BLUNTNESS_RAD_PER_M = math.radians(0.66)
 YAW_SIGMA_MIN_RAD = math.radians(0.03)
 
 
@@ -159,9 +165,11 @@ class RadarYaw:
     sharpness: torch.Tensor
 
 
-def yaw_sigma(sharpness: torch.Tensor) -> torch.Tensor:
-    """Per-frame sigma [rad] of :func:`radar_yaw` from its sharpness ``(...)``."""
-    return (YAW_SIGMA_PER_BLUNTNESS_RAD * (1.0 - sharpness)).clamp_min(YAW_SIGMA_MIN_RAD)
+def yaw_sigma(sharpness: torch.Tensor, res_m: float) -> torch.Tensor:
+    """Per-frame sigma [rad] of :func:`radar_yaw` from its sharpness ``(...)`` on images of
+    ``res_m`` [m/px]."""
+    per_bluntness = YAW_SIGMA_PER_BLUNTNESS_RAD_PER_M * res_m
+    return (per_bluntness * (1.0 - sharpness)).clamp_min(YAW_SIGMA_MIN_RAD)
 
 
 def radar_yaw(scan_k: torch.Tensor, scan_k1: torch.Tensor, yaw_ref: torch.Tensor, res_m: float,
@@ -190,4 +198,4 @@ def radar_yaw(scan_k: torch.Tensor, scan_k1: torch.Tensor, yaw_ref: torch.Tensor
     for _ in range(passes):
         fit = spectral_rotation(scan_k, scan_k1, yaw, res_m, min_range_m, max_range_m)
         yaw = fit.yaw
-    return RadarYaw(yaw, yaw_sigma(fit.sharpness), fit.sharpness)
+    return RadarYaw(yaw, yaw_sigma(fit.sharpness, res_m), fit.sharpness)

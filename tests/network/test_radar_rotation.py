@@ -82,9 +82,10 @@ def test_batched_shapes_and_sigma_separates_structure_from_noise():
     assert (fit.sigma > 0).all()
 
 
-def test_sigma_is_monotone_in_sharpness_and_floored():
-    s = yaw_sigma(torch.tensor([0.2, 0.5, 0.9, 1.0]))
+def test_sigma_is_monotone_in_sharpness_and_pixel_and_floored():
+    s = yaw_sigma(torch.tensor([0.2, 0.5, 0.9, 1.0]), RES)
     assert (s[:-1] >= s[1:]).all() and s[-1] > 0
+    assert yaw_sigma(torch.tensor(0.5), 0.25) < yaw_sigma(torch.tensor(0.5), 0.5)  # finer pixels
 
 
 def test_wrong_shapes_and_passes_are_refused():
