@@ -40,7 +40,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hybrid.checkpoint import load_checkpoint  # noqa: E402
-from hybrid.data.dataset import FrameWindowDataset, collate  # noqa: E402
+from hybrid.data.dataset import FrameWindowDataset, collate, window_starts  # noqa: E402
 from hybrid.data.radar import RadarScan, decode_radar_png, polar_to_cartesian, polar_to_cartesian_deskewed  # noqa: E402
 from hybrid.errors import HybridError  # noqa: E402
 from hybrid.pipeline.run_sequence import DEFAULT_CHECKPOINT  # noqa: E402
@@ -102,12 +102,12 @@ def measure_drive(sequence: Path, data_cfg, frames: int, px: int, res_m: float) 
              "radar_yaw, deskewed, from 0", "radar_yaw, deskewed, true motion"]
     series = {n: Series() for n in names}
     true_yaw, step = [], []
+    starts = window_starts(ds.frames[0], 1, 1)  # item i is frame starts[i] of the one drive
     for i in range(0, len(ds), max(1, len(ds) // frames)):
         b = collate([ds[i]])
         if not bool(b["radar_valid"].all()) or not torch.isfinite(b["target"]).all():
             continue
-        s, start = ds._items[i]
-        fr, seq = ds.frames[s][start], ds.sequences[s]
+        fr, seq = ds.frames[0][starts[i]], ds.sequences[0]
         p0 = decode_radar_png(fr.radar_path0, seq.range_res_m, seq.radar_bins)
         p1 = decode_radar_png(fr.radar_path1, seq.range_res_m, seq.radar_bins)
         a, b1 = b["radar"][0, 0, 0], b["radar"][0, 1, 0]
