@@ -9,10 +9,13 @@ predicted sigmas. Per axis:
 
 * ``ratio``: how much wider the errors are than the sigmas, robustly (the errors have heavy
   tails): ``sqrt(median(e^2 / sigma^2) / 0.455)``, 0.455 being the median of chi-square(1);
-* ``rho``: the lag-1 autocorrelation of the errors (pooled over the drives). A sum of n frames
+* ``rho``: the lag-1 autocorrelation of the errors (pooled over the drives, each error clipped at
+  3 robust sigmas so that a few outliers do not decide it). A sum of n frames
   of an AR(1) error varies ``(1 + rho) / (1 - rho)`` times more than n independent ones, and the
   factor graph sums frames;
-* ``scale = ratio * sqrt((1 + rho) / (1 - rho))``: the factor for ``model.covariance_sigma_scale``.
+* ``scale = ratio * sqrt((1 + rho) / (1 - rho))``: the factor for ``model.covariance_sigma_scale``
+  (``--no-inflation``: ``ratio`` alone, for a graph with ``graph.learned_error_correlation``,
+  which models the correlation with error states instead).
 
 Prints the table with the per-frame NEES per degree of freedom and the 1σ / 2σ coverage of the
 measured axes before and after (after the autocorrelation inflation the per-frame coverage is
@@ -55,18 +58,30 @@ def frame_errors(model: _Model, paths: list[Path], cache: Path | None) -> list[t
     return out
 
 
-def fit(drives: list[tuple[np.ndarray, np.ndarray]], measured: np.ndarray) -> dict[str, np.ndarray]:
+def fit(drives: list[tuple[np.ndarray, np.ndarray]], measured: np.ndarray,
+        inflate: bool = True) -> dict[str, np.ndarray]:
     """The per-axis ``ratio``, ``rho`` and ``scale`` of the module docstring."""
     z2 = np.concatenate([(e / s) ** 2 for e, s in drives])
     ratio = np.sqrt(np.median(z2, axis=0) / CHI2_1_MEDIAN)
     rho = np.zeros(6)
     for a in range(6):
-        pairs = [(e[:-1, a] - e[:, a].mean(), e[1:, a] - e[:, a].mean()) for e, _ in drives if len(e) > 2]
+        # errors clipped at 3 robust sigmas: a few metre-sized outliers would otherwise decide
+        # the products and hide the correlation of the other frames
+        clipped = []
+        for e, _ in drives:
+            if len(e) <= 2:
+                continue
+            x = e[:, a] - np.median(e[:, a])
+            lim = 3.0 * 1.4826 * np.median(np.abs(x))
+            x = np.clip(x, -lim, lim) if lim > 0 else x
+            clipped.append(x - x.mean())
+        pairs = [(x[:-1], x[1:]) for x in clipped]
         num = sum(float(np.dot(u, v)) for u, v in pairs)
         den = sum(float(np.dot(u, u)) for u, _ in pairs)
         rho[a] = num / den if den > 0 else 0.0
     rho = np.clip(rho, 0.0, MAX_RHO)
-    scale = np.where(measured, ratio * np.sqrt((1 + rho) / (1 - rho)), 1.0)
+    inflation = np.sqrt((1 + rho) / (1 - rho)) if inflate else np.ones(6)
+    scale = np.where(measured, ratio * inflation, 1.0)
     return {"ratio": ratio, "rho": rho, "scale": scale}
 
 
@@ -86,6 +101,9 @@ def main() -> int:
     ap.add_argument("--split", default="val")
     ap.add_argument("--cache", type=Path, default=None)
     ap.add_argument("--write-checkpoint", type=Path, default=None, metavar="OUT.pt")
+    ap.add_argument("--no-inflation", action="store_true",
+                    help="scale = ratio only, for a graph that models the correlation itself "
+                         "(graph.learned_error_correlation)")
     args = ap.parse_args()
     try:
         root = args.data / args.split if (args.data / args.split).is_dir() else args.data
@@ -100,7 +118,7 @@ def main() -> int:
         if model.cfg.model.rotation_from_gyro:
             measured[3:] = False
         drives = frame_errors(model, paths, args.cache)
-        res = fit(drives, measured)
+        res = fit(drives, measured, inflate=not args.no_inflation)
         before = consistency(drives, np.ones(6), measured)
         after = consistency(drives, res["scale"], measured)
     except HybridError as err:
