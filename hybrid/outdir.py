@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import Iterable
@@ -70,3 +71,33 @@ def remove_stale_temps(folder: str | Path, pattern: str = ".*.tmp") -> list[Path
     if stale:
         log.info("%s: removed %d stale temp file(s) of an interrupted write", folder, len(stale))
     return stale
+
+
+_UNSAFE = re.compile(r"[^A-Za-z0-9._+-]")
+
+
+def safe_name(text: str, fallback: str, where: str = "") -> str:
+    """``text`` as one plain folder name: a name read from a file (a bag's ``metadata.yaml``,
+    a topic) must never reach a path as ``/abs``, ``..`` or ``a/b``. Characters other than
+    letters, digits and ``. _ + -`` become ``_``, leading dots go; an empty result is
+    ``fallback``. A changed name is logged with ``where`` (the file it came from)."""
+    name = re.sub(r"\.\.+", "_", _UNSAFE.sub("_", str(text))).lstrip(".")
+    if not name:
+        name = _UNSAFE.sub("_", fallback).lstrip(".") or "sequence"
+    if name != text:
+        log.warning("%s: name %r is not a plain folder name; using %r", where or "input", text, name)
+    return name
+
+
+def path_below(root: str | Path, rel: str | Path, what: str = "output") -> Path:
+    """``root/rel`` after checking that it resolves inside ``root`` (links followed).
+
+    Raises:
+        OutputError: ``rel`` is absolute, climbs out with ``..`` or through a link.
+    """
+    root = Path(root)
+    target = root / rel
+    base = root.resolve()
+    if Path(rel).is_absolute() or base not in target.resolve().parents:
+        raise OutputError(f"{what} {rel!s:.120} would be written outside {root}")
+    return target

@@ -38,6 +38,7 @@ from hybrid.data.radar import RadarScan, encode_radar_png
 from hybrid.data.sequence import METADATA_FILE, BoreasSequence, radar_range_res_m
 from hybrid.errors import ConfigError, DataError
 from hybrid.extras import require_extra
+from hybrid.outdir import path_below, safe_name
 from hybrid.ros import messages as m
 from hybrid.ros.config import RosConfig
 
@@ -242,6 +243,18 @@ def _check_type(bag: Path, topic: str, msgtype: str | None, expected: tuple[str,
         raise DataError(f"{bag}: topic {topic} has type {msgtype}, expected {' or '.join(expected)}")
 
 
+def _carried_metadata(bag: Path, files: dict[str, str]) -> dict[str, Any]:
+    """The sequence ``metadata.yaml`` a bag carries as a file message ({} without one)."""
+    try:
+        meta = yaml.safe_load(files.get(METADATA_FILE, "")) or {}
+    except yaml.YAMLError as err:
+        raise DataError(f"{bag}: carried {METADATA_FILE} is not valid YAML "
+                        f"({str(err).splitlines()[0]})") from err
+    if not isinstance(meta, dict):
+        raise DataError(f"{bag}: carried {METADATA_FILE} is a {type(meta).__name__}, expected a mapping")
+    return meta
+
+
 def import_bag(bag: str | Path, out_root: str | Path, ros: RosConfig | None = None,
                calib_dir: str | Path | None = None, name: str | None = None,
                overwrite: bool = False) -> Path:
@@ -273,9 +286,10 @@ def import_bag(bag: str | Path, out_root: str | Path, ros: RosConfig | None = No
                 rel, _, text = str(msg.data).partition("\n")
                 files[rel] = text
         if name is None:
-            meta = yaml.safe_load(files.get(METADATA_FILE, "")) or {}
+            meta = _carried_metadata(path, files)
             name = str(meta.get("name") or Path(path).stem)
-        final = Path(out_root) / name
+        name = safe_name(name, Path(path).stem, f"{path} ({METADATA_FILE})")
+        final = path_below(out_root, name, f"{path}: sequence folder")
         if final.exists():
             if not overwrite:
                 raise DataError(f"{final}: already exists")
@@ -406,8 +420,9 @@ class BagSource:
                     files[rel] = text
         finally:
             reader.close()
-        meta = yaml.safe_load(files.get(METADATA_FILE, "")) or {}
-        self.name = str(meta.get("name") or self.path.stem)
+        meta = _carried_metadata(self.path, files)
+        self.name = safe_name(str(meta.get("name") or self.path.stem), self.path.stem,
+                              f"{self.path} ({METADATA_FILE})")
         self.range_res_m = radar_range_res_m(self.name, meta, self.data.radar_range_res_m)
         if calib is None:
             calib_files = {rel: text for rel, text in files.items() if rel.startswith("calib/")}
@@ -415,8 +430,9 @@ class BagSource:
                 raise DataError(f"{self.path}: the bag carries no calibration; pass calib=")
             with tempfile.TemporaryDirectory() as tmp:
                 for rel, text in calib_files.items():
-                    (Path(tmp) / rel).parent.mkdir(parents=True, exist_ok=True)
-                    (Path(tmp) / rel).write_text(text)
+                    target = path_below(tmp, rel, f"{self.path}: file message")
+                    target.parent.mkdir(parents=True, exist_ok=True)
+                    target.write_text(text)
                 calib = read_calibration(Path(tmp) / "calib")
         self.calibration = calib
 

@@ -23,6 +23,7 @@ import torch
 
 from hybrid.config import Config
 from hybrid.data.dataset import FrameWindowDataset, collate
+from hybrid.errors import DataError
 from hybrid.pipeline.inference import _runs
 from hybrid.train.validation import sequence_entry, summarise
 from network.losses import raci_loss
@@ -274,3 +275,77 @@ def train_heads(model: RaciNet, cfg: Config, train: EncodedWindows, val: list[En
                  "".join(f" val {k} {v[k]:.4g}" for k in ("t_err_pct", "r_err_deg_per_100m", "frame_t_rmse_m")
                          if k in v))
     return history
+
+
+# --- the encodings cache (train.heads_cache) ------------------------------------------------------
+# A path any config can name, so its file is read with torch.load(weights_only=True): only
+# tensors, numbers, strings, lists, tuples and dicts come back, never an object whose unpickling
+# runs code. The dataclasses above travel as plain dicts of their fields.
+
+HEADS_CACHE_FORMAT = "raci-hybrid-heads-cache/2"
+
+
+def _plain(enc: EncodedWindows) -> dict[str, Any]:
+    return {f.name: getattr(enc, f.name) for f in fields(EncodedWindows)}
+
+
+def _windows(plain: Any, path: Path) -> EncodedWindows:
+    names = {f.name for f in fields(EncodedWindows)}
+    if not isinstance(plain, dict) or set(plain) != names:
+        raise DataError(f"{path}: train.heads_cache entry is not a set of encoded windows")
+    for name, value in plain.items():
+        values = value.values() if isinstance(value, dict) else [value]
+        if not all(isinstance(v, torch.Tensor) for v in values):
+            raise DataError(f"{path}: train.heads_cache field {name!r} holds something other than tensors")
+    return EncodedWindows(**plain)
+
+
+def save_encodings(path: Path, key: str, train: EncodedWindows, val: list[EncodedSequence]) -> None:
+    """Write the encodings of a heads stage as plain tensors (atomic: temp file, rename)."""
+    import io
+
+    from hybrid.data.fileio import write_bytes_atomic
+
+    payload = {"format": HEADS_CACHE_FORMAT, "key": key, "train": _plain(train),
+               "val": [{"path": str(s.path), "chunks": [(_plain(e), bool(n)) for e, n in s.chunks]}
+                       for s in val]}
+    buf = io.BytesIO()
+    torch.save(payload, buf)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_bytes_atomic(path, buf.getvalue())
+
+
+def load_encodings(path: Path, key: str, cfg: Config
+                   ) -> tuple[EncodedWindows, list[EncodedSequence]] | None:
+    """The encodings cached in ``path`` if they were made with ``key``; None when there is no
+    file or it holds other encodings (then it is recomputed and rewritten).
+
+    Raises:
+        DataError: the file is not a heads cache (unreadable, foreign, or it would have to
+            unpickle objects); it is not overwritten, since it may be a user's file.
+    """
+    if not path.is_file():
+        return None
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # torch raises many types for foreign or corrupt files
+        first = (str(err).strip().splitlines() or [type(err).__name__])[0]
+        raise DataError(f"{path}: train.heads_cache is not a readable heads cache, left as it is "
+                        f"({type(err).__name__}: {first[:160]}); delete it or name another file") from err
+    if not isinstance(payload, dict) or payload.get("format") != HEADS_CACHE_FORMAT:
+        found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
+        raise DataError(f"{path}: train.heads_cache holds {found!r:.60}, expected "
+                        f"{HEADS_CACHE_FORMAT!r}; delete it or name another file")
+    if payload.get("key") != key:
+        return None
+    try:
+        train = _windows(payload["train"], path)
+        val = []
+        for entry in payload["val"]:
+            seq_path = Path(entry["path"])
+            frames = FrameWindowDataset([seq_path], cfg.data, window=1, stride=1).frames[0]
+            chunks = [(_windows(enc, path), bool(new_run)) for enc, new_run in entry["chunks"]]
+            val.append(EncodedSequence(path=seq_path, chunks=chunks, frames=frames))
+    except (KeyError, TypeError, ValueError) as err:
+        raise DataError(f"{path}: train.heads_cache is incomplete ({type(err).__name__}: {err})") from err
+    return train, val

@@ -38,7 +38,8 @@ from hybrid.checkpoint import load_checkpoint, load_model_state, save_checkpoint
 from hybrid.train.config import split_init_entry
 from hybrid.train.distributed import DistContext, pick_device
 from hybrid.train.validation import sequence_entry, summarise
-from hybrid.train.heads_stage import encode_sequence, encode_windows, encoding_key, lr_factor, train_heads
+from hybrid.train.heads_stage import (encode_sequence, encode_windows, encoding_key, load_encodings, lr_factor,
+                                      save_encodings, train_heads)
 from network.losses import format_loss_weights, loss_weights, raci_loss, radar_descriptor_loss
 from network.prior import frame_dt_from_stamps
 from network.raci_net import RaciNet
@@ -412,16 +413,15 @@ def _train_heads_stage(model: RaciNet, cfg: Config, ds: FrameWindowDataset, val_
     t0 = time.perf_counter()
     cache_path = Path(cfg.train.heads_cache) if cfg.train.heads_cache else None
     key = encoding_key(model, cfg, [s.root for s in ds.sequences], val_paths)
-    cached = torch.load(cache_path, weights_only=False) if cache_path and cache_path.is_file() else None
-    if cached is not None and cached.get("key") == key:
-        train_enc, val_enc = cached["train"], cached["val"]
+    cached = load_encodings(cache_path, key, cfg) if cache_path is not None else None
+    if cached is not None:
+        train_enc, val_enc = cached
         log.info("heads stage: encodings from %s", cache_path)
     else:
         train_enc = encode_windows(model, ds)
         val_enc = [encode_sequence(model, p, cfg) for p in val_paths]
-        if cache_path is not None:  # our own file of tensors and frame records
-            cache_path.parent.mkdir(parents=True, exist_ok=True)
-            torch.save({"key": key, "train": train_enc, "val": val_enc}, cache_path)
+        if cache_path is not None:
+            save_encodings(cache_path, key, train_enc, val_enc)
     log.info("encoded %d training windows and %d validation drives in %.0f s", len(train_enc), len(val_enc),
              time.perf_counter() - t0)
     last_path, best_path = out_dir / LAST, out_dir / BEST
