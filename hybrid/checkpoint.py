@@ -7,9 +7,15 @@ stored config (its ``graph:`` section is the recommended graph for that network)
 
 Loading uses ``torch.load(weights_only=True)``: no arbitrary object is ever unpickled (house
 rule 13). Everything stored is a tensor, a number, a string, or a dict/list of those.
+
+Integrity: ``model_sha256`` (:func:`state_digest`, written at save time) is checked at load, so
+bytes changed inside the weights are refused instead of giving a quietly worse network; NaN or
+Inf weights are refused too. A checkpoint written before the digest existed has none and loads.
 """
 from __future__ import annotations
 
+import hashlib
+import logging
 import os
 import tempfile
 from dataclasses import dataclass
@@ -23,6 +29,18 @@ from hybrid.config import Config, config_from_dict, config_to_dict
 from hybrid.errors import CheckpointError, ConfigError
 
 FORMAT = "raci-hybrid-checkpoint/1"
+
+log = logging.getLogger(__name__)
+
+
+def state_digest(state: dict[str, torch.Tensor]) -> str:
+    """sha256 over every tensor's name, dtype, shape and bytes, in name order."""
+    h = hashlib.sha256()
+    for name in sorted(state):
+        t = state[name].detach().cpu().contiguous()
+        h.update(f"{name}|{t.dtype}|{tuple(t.shape)}|".encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()
 
 
 @dataclass(frozen=True)
@@ -52,6 +70,7 @@ def save_checkpoint(path: str | Path, *, config: Config, model_state: dict[str, 
         "code_version": __version__,
         "config": config_to_dict(config),
         "model": {k: v.detach().cpu() for k, v in model_state.items()},
+        "model_sha256": state_digest(model_state),
         "epoch": int(epoch),
         "loss_weights": loss_weights.detach().cpu().double(),
         "optimizer": optimizer_state,
@@ -95,6 +114,7 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
                                   f"{type(payload.get(key)).__name__ if key in payload else 'nothing'}")
     if not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in payload["model"].items()):
         raise CheckpointError(f"{path}: checkpoint entry 'model' must map names to tensors")
+    _check_weights(path, payload["model"], payload.get("model_sha256"))
     try:
         config = config_from_dict(payload["config"])
     except (ConfigError, TypeError, ValueError, AttributeError) as err:
@@ -109,6 +129,20 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
         rng_state=payload.get("rng"),
         metrics=payload.get("metrics") if isinstance(payload.get("metrics"), dict) else {},
     )
+
+
+def _check_weights(path: Path, state: dict[str, torch.Tensor], digest: Any) -> None:
+    """The stored digest matches the tensors, and every floating tensor is finite."""
+    if digest is None:
+        log.debug("%s: no model_sha256 (written before checkpoints carried one); not verified", path)
+    elif not isinstance(digest, str) or digest != state_digest(state):
+        raise CheckpointError(f"{path}: the weights do not match the checkpoint's model_sha256 "
+                              "(the file was changed or damaged after it was written)")
+    for name, t in state.items():
+        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+            n_bad = int((~torch.isfinite(t)).sum())
+            raise CheckpointError(f"{path}: {n_bad} NaN/Inf value(s) in the weights ({name}); "
+                                  "the checkpoint is unusable (a diverged training run?)")
 
 
 # Buffers added after the first released checkpoints; absent ones take these neutral values.
@@ -150,13 +184,15 @@ def effective_config(ckpt: Checkpoint | None, config_path: str | Path | None = N
     the ``graph:`` section of ``config_path`` applies on a checkpoint (its network and data
     settings are fixed by the weights)."""
     from hybrid.config import load_config
-    from hybrid.configio import merge, parse_overrides, read_yaml
+    from hybrid.configio import check_known_keys, merge, parse_overrides, read_yaml
 
     if ckpt is None:
         return load_config(config_path, overrides)
     raw = config_to_dict(ckpt.config)
     if config_path is not None:
         extra = read_yaml(config_path)
+        # Every section is checked, not only graph: a typo ('grpah:') must not be ignored.
+        check_known_keys(Config, extra, str(config_path))
         if "graph" in extra:
             raw = merge(raw, {"graph": extra["graph"]})
     raw = merge(raw, parse_overrides(list(overrides)))

@@ -230,3 +230,21 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     if not isinstance(data, Mapping):
         raise ConfigError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
     return dict(data)
+
+
+def check_known_keys(cls: type, mapping: Mapping[str, Any], where: str) -> None:
+    """Refuse keys that no field of dataclass ``cls`` (or of its nested dataclasses) has,
+    without building it (a partial file need not be a valid config on its own).
+
+    Raises:
+        ConfigError: the first unknown key, named with its path and ``where`` (the file).
+    """
+    hints = typing.get_type_hints(cls)
+    fields = {f.name for f in dataclasses.fields(cls) if f.init}
+    for key, value in mapping.items():
+        if key not in fields:
+            raise ConfigError(f"{where}: unknown config key {key!r} in {cls.__name__}; accepts: "
+                              f"{', '.join(sorted(fields))}")
+        tp = hints[key]
+        if dataclasses.is_dataclass(tp) and isinstance(value, Mapping):
+            check_known_keys(tp, value, f"{where}: {key}")

@@ -60,6 +60,21 @@ MAX_STAMP_US = 4_102_444_800_000_000  # 2100-01-01T00:00:00Z
 # unit mistake (deg/s for rad/s is within range only below 57 deg/s) or a corrupt row.
 MAX_IMU_ACC_MPS2 = 16.0 * GRAVITY_MPS2
 MAX_IMU_GYRO_RPS = 35.0
+# What a road vehicle sustains over a quarter second (hybrid/data/plausibility.py): yaw rates
+# stay below ~1.5 rad/s even in a skid, roll/pitch rates far below; the specific force stays
+# within ~1.5 g of gravity (hard braking ~1 g, cornering ~1 g). Potholes exceed these only for
+# milliseconds, which the quarter-second mean removes.
+SUSTAINED_WINDOW_S = 0.25
+MAX_SUSTAINED_GYRO_RPS = 3.0
+MAX_SUSTAINED_ACC_MPS2 = 3.0 * GRAVITY_MPS2
+# Gravity seen by the accelerometer over the first seconds: |mean specific force| within 25 %
+# of g, pointing up within 35 degrees (a parked car on a steep ramp) in the body frame (z up).
+GRAVITY_CHECK_S = 2.0
+GRAVITY_NORM_TOL = 0.25
+GRAVITY_MAX_TILT_DEG = 35.0
+# Radar: two scans of one spinning sensor are at least half a period apart (Boreas spins at
+# 4 Hz, the simulator's presets alike); closer stamps are a duplicated file.
+MIN_RADAR_INTERVAL_S = 0.05
 # Positions (poses, GNSS): |ENU/UTM coordinate| within 1e7 m (UTM northings reach ~1e7 m).
 MAX_ABS_POSITION_M = 1.0e7
 # Velocities of ground truth: a car below 100 m/s (360 km/h).

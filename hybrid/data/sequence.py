@@ -222,7 +222,11 @@ class BoreasSequence:
 
     @functools.cached_property
     def _imu_body(self) -> ImuData:
-        return to_body(self._imu_file, self.calib)
+        from hybrid.data.plausibility import check_imu_plausible
+
+        imu = to_body(self._imu_file, self.calib)
+        check_imu_plausible(imu, self.imu_path)  # units, frame, gravity: refused here, in one line
+        return imu
 
     def imu(self, frame: ImuFrame | str = ImuFrame.APPLANIX) -> ImuData:
         """IMU samples of the configured file (read once).

@@ -1,0 +1,98 @@
+"""Plausibility of sensor data that reads fine but cannot come from a road vehicle.
+
+A file in the wrong units or frame parses without error and then gives a wrong trajectory
+without a word; these checks refuse it in one line naming the file and the likely cause.
+Robust statistics only: a quarter-second mean (no pothole spike trips it) and the mean over the
+first seconds for gravity.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from hybrid.constants import (
+    GRAVITY_CHECK_S,
+    GRAVITY_MAX_TILT_DEG,
+    GRAVITY_MPS2,
+    GRAVITY_NORM_TOL,
+    MAX_SUSTAINED_ACC_MPS2,
+    MAX_SUSTAINED_GYRO_RPS,
+    SUSTAINED_WINDOW_S,
+    US_PER_S,
+)
+from hybrid.data.imu import ImuData, ImuFrame
+from hybrid.errors import DataError
+
+DEG_PER_RAD = 180.0 / math.pi
+
+
+def _sustained_max(t_us: np.ndarray, norm: np.ndarray) -> tuple[float, int]:
+    """Largest mean of ``norm`` over any ``SUSTAINED_WINDOW_S`` window, and that window's
+    first index (a running mean through cumulative sums, O(N))."""
+    csum = np.concatenate([[0.0], np.cumsum(norm)])
+    end = np.searchsorted(t_us, t_us + int(SUSTAINED_WINDOW_S * US_PER_S), side="left")
+    count = end - np.arange(len(t_us))
+    full = end < len(t_us)  # windows cut by the end of the file are too short to judge
+    if not full.any():
+        full = count > 0
+    means = np.where(full, (csum[end] - csum[:-1]) / np.maximum(count, 1), 0.0)
+    i = int(np.argmax(means))
+    return float(means[i]), i
+
+
+def check_imu_plausible(imu: ImuData, path: str | Path) -> None:
+    """Refuse IMU samples (body frame: x right, y forward, z up) no road vehicle produces.
+
+    Raises:
+        DataError: sustained rates or specific force beyond a car's, or gravity of the wrong
+            size or direction at the start (names the file and the likely cause).
+    """
+    if imu.frame is not ImuFrame.APPLANIX:
+        raise DataError(f"{path}: the plausibility check needs body-frame samples, got {imu.frame.value}")
+    if len(imu) < 2:
+        return
+    gyro, i = _sustained_max(imu.t_us, np.linalg.norm(imu.omega, axis=1))
+    if gyro > MAX_SUSTAINED_GYRO_RPS:
+        cause = ("the file looks like deg/s, not rad/s" if gyro / DEG_PER_RAD <= MAX_SUSTAINED_GYRO_RPS
+                 else "a saturated or corrupt gyro")
+        raise DataError(f"{path}: angular rate of {gyro:.3g} rad/s held for {SUSTAINED_WINDOW_S:g} s "
+                        f"from {int(imu.t_us[i])} µs; a road vehicle stays below "
+                        f"{MAX_SUSTAINED_GYRO_RPS:g} rad/s ({cause})")
+    g_ref = GRAVITY_MPS2 if imu.gravity_included else 0.0
+    acc_dyn = imu.acc - np.array([0.0, 0.0, g_ref])
+    acc, i = _sustained_max(imu.t_us, np.linalg.norm(acc_dyn, axis=1))
+    if acc > MAX_SUSTAINED_ACC_MPS2:
+        raise DataError(f"{path}: specific force {acc:.3g} m/s^2 away from gravity, held for "
+                        f"{SUSTAINED_WINDOW_S:g} s from {int(imu.t_us[i])} µs; a road vehicle stays "
+                        f"within {MAX_SUSTAINED_ACC_MPS2:.3g} m/s^2 (a saturated or corrupt "
+                        "accelerometer, or units other than m/s^2)")
+    _check_gravity(imu, path)
+
+
+def _check_gravity(imu: ImuData, path: str | Path) -> None:
+    """The mean specific force over the first seconds is gravity: +g up when the file includes
+    it, about zero when it was removed."""
+    first = imu.t_us <= imu.t_us[0] + int(GRAVITY_CHECK_S * US_PER_S)
+    mean = imu.acc[first].mean(axis=0)
+    norm = float(np.linalg.norm(mean))
+    if not imu.gravity_included:
+        if abs(norm - GRAVITY_MPS2) < GRAVITY_NORM_TOL * GRAVITY_MPS2:
+            raise DataError(f"{path}: mean acceleration over the first {GRAVITY_CHECK_S:g} s is "
+                            f"{norm:.3g} m/s^2, gravity's size, but the file is read as gravity "
+                            "removed; set data.imu_gravity=included")
+        return
+    if abs(norm - GRAVITY_MPS2) > GRAVITY_NORM_TOL * GRAVITY_MPS2:
+        near_g = abs(norm - 1.0) < GRAVITY_NORM_TOL
+        cause = ("the file looks like g, not m/s^2" if near_g else
+                 "gravity removed from a file read as including it (data.imu_file / data.imu_gravity)"
+                 if norm < 0.3 * GRAVITY_MPS2 else "units other than m/s^2")
+        raise DataError(f"{path}: mean specific force over the first {GRAVITY_CHECK_S:g} s is "
+                        f"{norm:.3g} m/s^2, expected gravity's {GRAVITY_MPS2:.3g} ({cause})")
+    tilt = math.degrees(math.acos(max(-1.0, min(1.0, mean[2] / norm))))
+    if tilt > GRAVITY_MAX_TILT_DEG:
+        cause = ("upside down: a flipped z axis or gravity of the wrong sign" if tilt > 180.0 - GRAVITY_MAX_TILT_DEG
+                 else "calib/T_applanix_imu does not match the IMU's axes")
+        raise DataError(f"{path}: gravity over the first {GRAVITY_CHECK_S:g} s points {tilt:.0f} deg "
+                        f"away from the body's up axis ({cause})")
