@@ -72,9 +72,14 @@ MAX_SUSTAINED_ACC_MPS2 = 3.0 * GRAVITY_MPS2
 GRAVITY_CHECK_S = 2.0
 GRAVITY_NORM_TOL = 0.25
 GRAVITY_MAX_TILT_DEG = 35.0
-# Radar: two scans of one spinning sensor are at least half a period apart (Boreas spins at
-# 4 Hz, the simulator's presets alike); closer stamps are a duplicated file.
+# Radar: spinning automotive radars turn at 4 Hz (Boreas' Navtech, the simulator) and none
+# faster than 20 Hz, so two scans closer than 50 ms are one scan written twice.
 MIN_RADAR_INTERVAL_S = 0.05
+# A scan whose power is non-zero in under 1 % of its cells, or nearly constant (std below one
+# 8-bit level), carries no returns: a dead sensor or a zeroed message, not weather (the heaviest
+# simulated fog keeps ~80 % of cells non-zero).
+MIN_RADAR_NONZERO_FRACTION = 0.01
+MIN_RADAR_POWER_STD = 1.0
 # Positions (poses, GNSS): |ENU/UTM coordinate| within 1e7 m (UTM northings reach ~1e7 m).
 MAX_ABS_POSITION_M = 1.0e7
 # Velocities of ground truth: a car below 100 m/s (360 km/h).

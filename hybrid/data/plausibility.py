@@ -19,11 +19,15 @@ from hybrid.constants import (
     GRAVITY_NORM_TOL,
     MAX_SUSTAINED_ACC_MPS2,
     MAX_SUSTAINED_GYRO_RPS,
+    MIN_RADAR_INTERVAL_S,
+    MIN_RADAR_NONZERO_FRACTION,
+    MIN_RADAR_POWER_STD,
     SUSTAINED_WINDOW_S,
     US_PER_S,
 )
 from hybrid.data.imu import ImuData, ImuFrame
-from hybrid.errors import DataError
+from hybrid.data.radar import RadarScan
+from hybrid.errors import DataError, SyncError
 
 DEG_PER_RAD = 180.0 / math.pi
 
@@ -96,3 +100,32 @@ def _check_gravity(imu: ImuData, path: str | Path) -> None:
                  else "calib/T_applanix_imu does not match the IMU's axes")
         raise DataError(f"{path}: gravity over the first {GRAVITY_CHECK_S:g} s points {tilt:.0f} deg "
                         f"away from the body's up axis ({cause})")
+
+
+def check_scan_not_blank(scan: RadarScan, where: str | Path) -> None:
+    """Refuse a radar scan without returns (a reader skips it like an unreadable one).
+
+    Raises:
+        DataError: power non-zero in too few cells, or nearly constant.
+    """
+    power = scan.power[scan.valid] if scan.valid.any() else scan.power
+    nonzero = float((power > 0).mean()) if power.size else 0.0
+    std = float(power.std()) if power.size else 0.0
+    if nonzero < MIN_RADAR_NONZERO_FRACTION or std < MIN_RADAR_POWER_STD:
+        raise DataError(f"{where}: blank radar scan (power non-zero in {100 * nonzero:.2g} % of "
+                        f"cells, std {std:.2g}); no returns to match")
+
+
+def check_radar_intervals(stamps_us: np.ndarray, paths: list[Path]) -> None:
+    """Refuse scans closer than any spinning radar can produce (a duplicated file).
+
+    Raises:
+        SyncError: names both files and their interval.
+    """
+    steps = np.diff(np.asarray(stamps_us, np.int64))
+    close = steps < int(MIN_RADAR_INTERVAL_S * US_PER_S)
+    if np.any(close):
+        i = int(np.argmax(close))
+        raise SyncError(f"{paths[i + 1]}: radar scan {int(steps[i])} µs after {paths[i].name}; "
+                        f"a spinning radar's scans are at least {MIN_RADAR_INTERVAL_S * 1e3:g} ms "
+                        "apart (a duplicated file?)")

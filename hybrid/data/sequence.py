@@ -33,6 +33,7 @@ from hybrid.constants import (
     RADAR_RANGE_RES_M,
     RADAR_RANGE_RES_NEW_M,
     RADAR_RES_CHANGE_DATE,
+    US_PER_S,
 )
 from hybrid.configio import load_yaml_text
 from hybrid.data.calib import Calibration, read_calibration
@@ -41,6 +42,7 @@ from hybrid.data.config import DataConfig, ImuFile, ImuGravity
 from hybrid.data.fileio import check_stamp_range, stamp_from_filename
 from hybrid.data.gnss import GnssFixes, read_gnss_csv
 from hybrid.data.imu import ImuData, ImuFrame, from_body, read_imu_csv, to_body
+from hybrid.data.plausibility import check_imu_plausible, check_radar_intervals, check_scan_not_blank
 from hybrid.data.poses import PoseTable, read_pose_csv
 from hybrid.data.radar import RadarScan, decode_radar_png
 from hybrid.errors import ConfigError, DataError, SyncError
@@ -121,6 +123,7 @@ class BoreasSequence:
         self.radar_stamps_us, self._radar_paths = _list_stamped_files(self.root / "radar", ".png")
         if len(self.radar_stamps_us) == 0:
             raise DataError(f"{self.root / 'radar'}: no radar scans (<t_us>.png)")
+        check_radar_intervals(self.radar_stamps_us, self._radar_paths)
         camera_dir = self.root / "camera"
         if camera_dir.is_dir():
             self.camera_stamps_us, self._camera_paths = _list_stamped_files(camera_dir, ".png")
@@ -222,8 +225,6 @@ class BoreasSequence:
 
     @functools.cached_property
     def _imu_body(self) -> ImuData:
-        from hybrid.data.plausibility import check_imu_plausible
-
         imu = to_body(self._imu_file, self.calib)
         check_imu_plausible(imu, self.imu_path)  # units, frame, gravity: refused here, in one line
         return imu
@@ -273,14 +274,19 @@ class BoreasSequence:
             DataError, SyncError, CalibrationError: the first problem found (names the file).
         """
         _ = self.metadata, self.range_res_m, self.calib
-        self.imu_body()
+        imu = self.imu_body()
+        late_us = int(self.radar_stamps_us[-1]) - int(imu.t_us[-1])
+        if late_us > self.cfg.max_gap_radar_s * US_PER_S:  # a frame needs IMU up to its end
+            raise SyncError(f"{self.imu_path}: IMU ends at {int(imu.t_us[-1])} µs, {late_us / US_PER_S:.3g} s "
+                            f"before the last radar scan ({self._radar_paths[-1].name}); the file is "
+                            "cut short")
         check_stamp_range(self.root / "radar", self.radar_stamps_us, "radar file-name")
         check_stamp_range(self.root / "camera", self.camera_stamps_us, "camera file-name")
         for sensor in POSE_FILES:
             if self.has_poses(sensor):
                 self.poses(sensor)
         self.gnss()
-        self.load_radar(0)
+        decode_radar_png(self._radar_paths[0], self.range_res_m, self.radar_bins)  # blank is fine
         if self._camera_paths:
             self.load_camera(0)
 
@@ -293,8 +299,14 @@ class BoreasSequence:
         return self._camera_paths[i]
 
     def load_radar(self, i: int) -> RadarScan:
-        """Decode radar scan ``i`` (file order)."""
-        return decode_radar_png(self._radar_paths[i], self.range_res_m, self.radar_bins)
+        """Decode radar scan ``i`` (file order).
+
+        Raises:
+            DataError: unreadable, or blank (no returns): the engine skips it as a lost scan.
+        """
+        scan = decode_radar_png(self._radar_paths[i], self.range_res_m, self.radar_bins)
+        check_scan_not_blank(scan, self._radar_paths[i])
+        return scan
 
     def load_camera(self, i: int, height: int | None = None, width: int | None = None) -> np.ndarray:
         """Camera image ``i`` as (H, W, 3) uint8 RGB at the configured (or given) size."""

@@ -30,7 +30,7 @@ from hybrid.checkpoint import load_model
 from hybrid.constants import US_PER_S
 from hybrid.data.fileio import write_text_atomic
 from hybrid.data.sequence import BoreasSequence
-from hybrid.errors import CheckpointError
+from hybrid.errors import CheckpointError, DataError
 from hybrid.geometry import inverse
 from hybrid.metrics import evaluate_trajectory
 from hybrid.outdir import check_output_dir, clear_outputs, remove_stale_temps
@@ -89,6 +89,26 @@ def _write_cov_csv(path: Path, t_us: np.ndarray, cov: np.ndarray) -> Path:
     return _write_text_atomic(path, "\n".join(lines) + "\n")
 
 
+def _check_gnss_usable(seq: BoreasSequence) -> None:
+    """``--gnss`` needs fixes during the drive: from ``gnss.csv``, else derived from ground truth.
+
+    Raises:
+        DataError: ``gnss.csv`` holds no fix inside the radar's time span, or there is neither
+            the file nor ground truth to derive fixes from.
+    """
+    fixes = seq.gnss()
+    if fixes is None:
+        if not seq.has_poses("radar"):
+            raise DataError(f"{seq.gnss_path}: --gnss, but the file is missing and there is no ground "
+                            "truth (applanix/radar_poses.csv) to derive fixes from")
+        return
+    t0, t1 = int(seq.radar_stamps_us[0]), int(seq.radar_stamps_us[-1])
+    inside = int(((fixes.t_us >= t0) & (fixes.t_us <= t1)).sum())
+    if inside < 2:
+        raise DataError(f"{seq.gnss_path}: --gnss, but the file holds {inside} fix(es) within the "
+                        f"radar's [{t0}, {t1}] µs ({len(fixes.t_us)} in all); need at least 2")
+
+
 def default_sequence(out_dir: Path) -> Path:
     """Simulate (once; deterministic) the embedded default sequence under ``out_dir``."""
     from hybrid.sim.config import SimConfig
@@ -133,6 +153,8 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     seq_path = Path(sequence) if sequence is not None else default_sequence(out_dir)
     seq = BoreasSequence(seq_path, cfg.data)
     seq.validate()  # every table, the calibration and metadata, before the network runs
+    if use_gnss:
+        _check_gnss_usable(seq)
 
     with viewer.RadarMatchCapture(model) if rerun_path else contextlib.nullcontext() as capture:
         est = estimate_sequence(seq, model, cfg, mode, use_gnss, initial_pose, dev, progress)

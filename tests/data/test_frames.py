@@ -202,10 +202,16 @@ def test_real_boreas_radar_poses(tmp_path: Path, boreas_demo: Path) -> None:
     for t in stamps:
         shutil.copy(donor, path / "radar" / f"{int(t)}.png")
     shutil.copy(real, path / "applanix" / "radar_poses.csv")
-    # IMU spanning the scans (content irrelevant here)
+    # IMU spanning the scans (at rest: gravity only; the content is irrelevant here but must be
+    # a plausible accelerometer's)
+    from hybrid.constants import GRAVITY_MPS2
+    from hybrid.data.calib import read_calibration
+    from hybrid.data.imu import ImuFrame, from_body
+
     imu_t = np.arange(stamps[0] - 10_000, stamps[-1] + 10_000, 5_000)
-    write_imu_csv(path / "applanix" / "imu_raw.csv",
-                  ImuData(imu_t, np.zeros((len(imu_t), 3)), np.zeros((len(imu_t), 3))))
+    rest = ImuData(imu_t, np.zeros((len(imu_t), 3)), np.tile([0.0, 0.0, GRAVITY_MPS2], (len(imu_t), 1)),
+                   ImuFrame.APPLANIX)
+    write_imu_csv(path / "applanix" / "imu_raw.csv", from_body(rest, read_calibration(path / "calib")))
     seq = BoreasSequence(path)
     assert seq.range_res_m == 0.0596  # Boreas date rule, no metadata
     frames = build_frames(seq)
