@@ -101,3 +101,136 @@ def path_below(root: str | Path, rel: str | Path, what: str = "output") -> Path:
     if Path(rel).is_absolute() or base not in target.resolve().parents:
         raise OutputError(f"{what} {rel!s:.120} would be written outside {root}")
     return target
+
+
+# --- one run's outputs: a lock, a staging folder, a manifest ------------------------------------
+# Outputs are written into OUT/.incoming-*/ and moved into OUT only when the run has produced
+# all of them, so an interrupted run leaves the earlier run's set whole. OUT/.hybrid-outputs.json
+# lists the files hybrid wrote there: only those are ever replaced or removed; any other file in
+# the way (a user's config.yaml) stops the run before it computes anything. The staging folder
+# lives inside OUT (not beside it) so that nothing outside OUT is ever written, and so that the
+# moves are renames on one file system.
+
+MANIFEST = ".hybrid-outputs.json"
+LOCK = ".hybrid.lock"
+STAGE_PREFIX = ".incoming-"
+
+
+def _manifest(out_dir: Path) -> set[str]:
+    import json
+
+    path = out_dir / MANIFEST
+    if not path.is_file():
+        return set()
+    try:
+        listed = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise OutputError(f"{path}: unreadable record of hybrid's outputs ({err}); delete it only "
+                          "if every file it covered may go") from err
+    return {str(p) for p in listed} if isinstance(listed, list) else set()
+
+
+def _write_manifest(out_dir: Path, files: set[str]) -> None:
+    import json
+
+    from hybrid.data.fileio import write_text_atomic
+
+    write_text_atomic(out_dir / MANIFEST, json.dumps(sorted(files), indent=1))
+
+
+class RunOutputs:
+    """The outputs of one run into ``out_dir`` (a context manager holding the lock).
+
+    ``stage`` is where the run writes; :meth:`commit` moves everything into ``out_dir``.
+    Raises (on entry):
+        OutputError: another process holds ``out_dir``'s lock, or a file hybrid did not write
+            stands where one of ``relative_paths`` would go.
+    """
+
+    def __init__(self, out_dir: str | Path, relative_paths: Iterable[str],
+                 inputs: Iterable[str | Path | None] = ()) -> None:
+        self.out_dir = Path(out_dir)
+        self.relative_paths = tuple(relative_paths)
+        # the run's own input files (--config, --checkpoint): never outputs, even if listed
+        self.inputs = {Path(p).resolve() for p in inputs if p is not None}
+        self.stage: Path | None = None
+        self._lock_fd: int | None = None
+
+    def __enter__(self) -> "RunOutputs":
+        import fcntl
+        import shutil
+
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.out_dir / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # released by the kernel if we die
+        except BlockingIOError:
+            os.close(fd)
+            raise OutputError(f"{self.out_dir}: another hybrid run is writing into this folder; "
+                              "wait for it or choose another --out") from None
+        self._lock_fd = fd
+        try:
+            owned = _manifest(self.out_dir)
+            for rel in self.relative_paths:
+                target = self.out_dir / rel
+                if target.resolve() in self.inputs:
+                    raise OutputError(f"{target}: an input of this run would be replaced by its "
+                                      "output of the same name; move it or choose another --out")
+                if (target.is_file() or target.is_symlink()) and rel not in owned:
+                    raise OutputError(f"{target}: not written by hybrid (not in {MANIFEST}); it "
+                                      "would be replaced by this run's output: move it or choose "
+                                      "another --out")
+            for old in self.out_dir.glob(STAGE_PREFIX + "*"):  # a killed run's staging folder
+                shutil.rmtree(old, ignore_errors=True)
+            self.stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=self.out_dir))
+        except BaseException:
+            self._release()
+            raise
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        import shutil
+
+        if self.stage is not None:
+            shutil.rmtree(self.stage, ignore_errors=True)
+        self._release()
+
+    def _release(self) -> None:
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)
+            self._lock_fd = None
+
+    def final(self, staged: Path) -> Path:
+        """Where a file written under ``stage`` lands after :meth:`commit`."""
+        return self.out_dir / Path(staged).relative_to(self.stage)
+
+    def commit(self) -> list[Path]:
+        """Move the staged files into ``out_dir``; remove this command's files of the earlier
+        run that this one did not write. Ctrl-C waits until the moves are done."""
+        import signal
+        import threading
+
+        new = {str(p.relative_to(self.stage)) for p in self.stage.rglob("*") if p.is_file()}
+        unknown = sorted(new - set(self.relative_paths))
+        if unknown:  # a programming error, not a user's: keep the traceback
+            raise RuntimeError(f"RunOutputs: {unknown[0]} is not among the declared outputs")
+        deferred: list[object] = []
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, lambda *a: deferred.append(a)) if main else None
+        try:
+            old = _manifest(self.out_dir)
+            _write_manifest(self.out_dir, old | new)  # both sets stay ours if this is cut short
+            for rel in sorted(new):
+                target = self.out_dir / rel
+                target.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(self.stage / rel, target)
+            for rel in sorted(old - new):
+                if rel in self.relative_paths:
+                    (self.out_dir / rel).unlink(missing_ok=True)
+            _write_manifest(self.out_dir, new | (old - set(self.relative_paths)))
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, previous)
+        if deferred:
+            raise KeyboardInterrupt
+        return [self.out_dir / rel for rel in sorted(new)]

@@ -33,7 +33,7 @@ from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import CheckpointError, DataError
 from hybrid.geometry import inverse
 from hybrid.metrics import evaluate_trajectory
-from hybrid.outdir import check_output_dir, clear_outputs, remove_stale_temps
+from hybrid.outdir import RunOutputs, check_output_dir, remove_stale_temps
 from hybrid.pipeline import plots
 from hybrid.pipeline.inference import ground_truth_trajectory, resolve_device
 from hybrid.pipeline.smoothing import pose_nees, relative_pose_consistency
@@ -137,8 +137,7 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     ``identity`` by default, ``gnss``, or 12 numbers). Without ground truth the trajectories are
     written in that frame and metrics.json says that no error can be computed.
     """
-    from hybrid.configio import to_yaml
-    from hybrid.pipeline.replay import anchor_to_ground_truth, estimate_sequence
+    from hybrid.pipeline.replay import estimate_sequence
 
     if rerun_path is not None:
         viewer.require_rerun()
@@ -156,8 +155,20 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     if use_gnss:
         _check_gnss_usable(seq)
 
-    with viewer.RadarMatchCapture(model) if rerun_path else contextlib.nullcontext() as capture:
-        est = estimate_sequence(seq, model, cfg, mode, use_gnss, initial_pose, dev, progress)
+    with RunOutputs(out_dir, RUN_OUTPUTS, inputs=(config_path, checkpoint)) as outputs:  # locked; a user's file in the way stops here
+        with viewer.RadarMatchCapture(model) if rerun_path else contextlib.nullcontext() as capture:
+            est = estimate_sequence(seq, model, cfg, mode, use_gnss, initial_pose, dev, progress)
+        summary = _write_outputs(outputs, seq, est, cfg, checkpoint, mode, rerun_path, capture)
+    return summary
+
+
+def _write_outputs(outputs: RunOutputs, seq: BoreasSequence, est, cfg, checkpoint: Path, mode: str,
+                   rerun_path: str | Path | None, capture) -> RunSummary:
+    """Evaluate, write and plot one run into ``outputs.stage``, then move it into ``--out``."""
+    from hybrid.configio import to_yaml
+    from hybrid.pipeline.replay import anchor_to_ground_truth
+
+    out_dir, stage = outputs.out_dir, outputs.stage
     rp = est.replay
     rel = rp.rel
     n_frames = len(rel.frames)
@@ -182,9 +193,8 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     # One result record per trajectory: both Boreas protocols, ATE, consistency; it also writes
     # the files (each with its ground truth beside it) the numbers are computed on.
     estimates = {"open_loop": est.open_loop, **{name: run.trajectory for name, run in est.runs.items()}}
-    traj_dir, plot_dir = out_dir / "trajectories", out_dir / "plots"
-    clear_outputs(out_dir, RUN_OUTPUTS)  # an earlier run's files must not stand beside these
-    for folder in (out_dir, traj_dir, plot_dir):  # temp files of a killed earlier run
+    traj_dir, plot_dir = stage / "trajectories", stage / "plots"
+    for folder in (out_dir, out_dir / "trajectories", out_dir / "plots"):  # a killed run's temps
         remove_stale_temps(folder)
     files: list[Path] = []
     for name, traj in estimates.items():
@@ -207,8 +217,8 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     for name, run in est.runs.items():
         files.append(_write_cov_csv(traj_dir / f"{name}_cov.csv", run.result.t_us,
                                     run.result.cov_rot_trans))
-    files.append(_write_text_atomic(out_dir / "metrics.json", json.dumps(metrics, indent=2)))
-    files.append(_write_text_atomic(out_dir / "config.yaml", to_yaml(cfg)))
+    files.append(_write_text_atomic(stage / "metrics.json", json.dumps(metrics, indent=2)))
+    files.append(_write_text_atomic(stage / "config.yaml", to_yaml(cfg)))
 
     base = est.runs["smoothed"]
     shown = {"open loop": est.open_loop, "smoothed": base.trajectory}
@@ -238,6 +248,8 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     else:
         body = NO_GT
         length = est.open_loop.path_length_m()
+    files = [outputs.final(f) for f in files]
+    outputs.commit()
     if rerun_path is not None:
         files.append(viewer.write_recording(rerun_path, *viewer.records_from_run(
             seq, rel.frames, cfg.data, shown, capture, base.result), title=seq.name))

@@ -19,6 +19,7 @@ size from ``data.radar_range_res_m`` when no ``metadata.yaml`` travels with it.
 """
 from __future__ import annotations
 
+import logging
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -41,6 +42,8 @@ from hybrid.extras import require_extra
 from hybrid.outdir import path_below, safe_name
 from hybrid.ros import messages as m
 from hybrid.ros.config import RosConfig
+
+log = logging.getLogger(__name__)
 
 IMU_RAW_FILE = "applanix/imu_raw.csv"
 IMU_BODY_FILE = "applanix/imu.csv"
@@ -243,6 +246,16 @@ def _check_type(bag: Path, topic: str, msgtype: str | None, expected: tuple[str,
         raise DataError(f"{bag}: topic {topic} has type {msgtype}, expected {' or '.join(expected)}")
 
 
+def _radar_or_skip(bag: Path, msg: Any, range_res_m: float) -> RadarScan | None:
+    """The scan of a radar message, or None (with one warning naming the bag and the stamp)
+    when it does not decode: a lost scan, as a folder input treats an unreadable file."""
+    try:
+        return m.radar_from_message(msg, range_res_m)
+    except DataError as err:
+        log.warning("%s: radar message at %d µs unusable, skipped: %s", bag, m.stamp_us(msg), err)
+        return None
+
+
 def _carried_metadata(bag: Path, files: dict[str, str]) -> dict[str, Any]:
     """The sequence ``metadata.yaml`` a bag carries as a file message ({} without one)."""
     try:
@@ -330,7 +343,9 @@ def _write_folder(reader: _BagReader, root: Path, ros: RosConfig, files: dict[st
     topics = {ros.radar_topic, ros.camera_topic, ros.imu_topic, ros.gnss_topic}
     for topic, msgtype, msg in reader.messages(topics):
         if topic == ros.radar_topic:
-            scan = m.radar_from_message(msg, 1.0)
+            scan = _radar_or_skip(reader.path, msg, 1.0)
+            if scan is None:
+                continue
             encode_radar_png(root / "radar" / f"{scan.t_us}.png", scan)
             n_radar += 1
         elif topic == ros.camera_topic:
@@ -443,8 +458,9 @@ class BagSource:
             topics = {ros.radar_topic, ros.camera_topic, ros.imu_topic, ros.gnss_topic}
             for topic, msgtype, msg in reader.messages(topics):
                 if topic == ros.radar_topic:
-                    scan = m.radar_from_message(msg, self.range_res_m)
-                    yield RadarMessage(scan.t_us, scan)
+                    scan = _radar_or_skip(self.path, msg, self.range_res_m)
+                    if scan is not None:
+                        yield RadarMessage(scan.t_us, scan)
                 elif topic == ros.camera_topic:
                     yield CameraMessage(m.stamp_us(msg), m.rgb_from_message(msg, msgtype))
                 elif topic == ros.imu_topic:
