@@ -138,6 +138,26 @@ def _write_manifest(out_dir: Path, files: set[str]) -> None:
     write_text_atomic(out_dir / MANIFEST, json.dumps(sorted(files), indent=1))
 
 
+def acquire_lock(out_dir: Path) -> int:
+    """Create ``out_dir`` and hold its lock file (``os.close`` of the returned fd releases it;
+    the kernel releases it when the process dies, so a killed run leaves no stale lock).
+
+    Raises:
+        OutputError: another process holds it.
+    """
+    import fcntl
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fd = os.open(out_dir / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise OutputError(f"{out_dir}: another hybrid run is writing into this folder; wait for "
+                          "it or choose another --out") from None
+    return fd
+
+
 class RunOutputs:
     """The outputs of one run into ``out_dir`` (a context manager holding the lock).
 
@@ -157,18 +177,9 @@ class RunOutputs:
         self._lock_fd: int | None = None
 
     def __enter__(self) -> "RunOutputs":
-        import fcntl
         import shutil
 
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.out_dir / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # released by the kernel if we die
-        except BlockingIOError:
-            os.close(fd)
-            raise OutputError(f"{self.out_dir}: another hybrid run is writing into this folder; "
-                              "wait for it or choose another --out") from None
-        self._lock_fd = fd
+        self._lock_fd = acquire_lock(self.out_dir)
         try:
             owned = _manifest(self.out_dir)
             for rel in self.relative_paths:

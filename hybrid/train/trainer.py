@@ -33,7 +33,7 @@ from hybrid.data.sequence import find_sequences
 from hybrid.errors import CheckpointError, ConfigError, DataError, OutputError
 
 from hybrid.pipeline.inference import predict_sequence
-from hybrid.outdir import check_output_dir, clear_outputs, remove_stale_temps
+from hybrid.outdir import acquire_lock, check_output_dir, clear_outputs, remove_stale_temps
 from hybrid.checkpoint import load_checkpoint, load_model_state, save_checkpoint
 from hybrid.train.config import split_init_entry
 from hybrid.train.distributed import DistContext, pick_device
@@ -164,7 +164,8 @@ def prepare_run_folder(out_dir: Path, resume: bool, overwrite: bool, is_main: bo
     """Check the run folder before any data is read.
 
     A non-empty folder is an earlier run: continued with ``resume``, restarted with
-    ``overwrite`` (its ``last.pt``, ``best.pt`` and ``history.json`` deleted), else refused, so
+    ``overwrite`` (its ``last.pt``, ``best.pt`` and ``history.json`` deleted once config,
+    checkpoints and data have been checked: :func:`_start_writing`), else refused, so
     a typo in ``--out`` cannot overwrite a week of training. Stale temp files of a killed
     checkpoint write (``.last.pt.*.tmp``) are removed (main process only).
 
@@ -184,8 +185,6 @@ def prepare_run_folder(out_dir: Path, resume: bool, overwrite: bool, is_main: bo
         shown = ", ".join(found[:4]) + (", ..." if len(found) > 4 else "")
         raise OutputError(f"train: run folder {out_dir} is not empty ({shown}); pass --resume to "
                           "continue that run or --overwrite to start it again")
-    if found and is_main:
-        clear_outputs(out_dir, (LAST, BEST, HISTORY))
 
 
 def train(cfg: Config, data_dir: str | Path, out_dir: str | Path, resume: bool = False,
@@ -204,17 +203,44 @@ def train(cfg: Config, data_dir: str | Path, out_dir: str | Path, resume: bool =
     if tc.threads > 0:
         torch.set_num_threads(tc.threads)
     out_dir = Path(out_dir)
-    if ctx.is_main:
-        out_dir.mkdir(parents=True, exist_ok=True)
+    run = _RunFolder(out_dir, cfg, overwrite, ctx.is_main)
     try:
-        return _train(cfg, Path(data_dir), out_dir, resume, ctx, device)
+        return _train(cfg, Path(data_dir), run, resume, ctx, device)
     finally:
+        run.release()
         ctx.shutdown()
 
 
-def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistContext,
+class _RunFolder:
+    """The run folder, untouched until :meth:`start_writing`: every check (config, data,
+    ``--resume`` / ``init_from`` checkpoints, the heads cache) comes first, so a refused run
+    rewrites nothing. Then it is locked against a second writer, an ``--overwrite``'s earlier
+    checkpoints go, and the effective config is written."""
+
+    def __init__(self, out_dir: Path, cfg: Config, overwrite: bool, is_main: bool) -> None:
+        self.out_dir, self.cfg, self.overwrite, self.is_main = out_dir, cfg, overwrite, is_main
+        self._lock: int | None = None
+
+    def start_writing(self) -> None:
+        if not self.is_main or self._lock is not None:
+            return
+        self._lock = acquire_lock(self.out_dir)
+        if self.overwrite:
+            clear_outputs(self.out_dir, (LAST, BEST, HISTORY))
+        write_text_atomic(self.out_dir / "config.yaml", to_yaml(self.cfg))  # the effective config
+
+    def release(self) -> None:
+        if self._lock is not None:
+            import os
+
+            os.close(self._lock)
+            self._lock = None
+
+
+def _train(cfg: Config, data_dir: Path, run: _RunFolder, resume: bool, ctx: DistContext,
            device: torch.device) -> TrainResult:
     tc = cfg.train
+    out_dir = run.out_dir
     train_paths, val_paths = _split_dirs(data_dir)
     if tc.val_max_sequences:
         val_paths = val_paths[: tc.val_max_sequences]
@@ -224,7 +250,6 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
     targets, imu_samples = training_statistics(ds)
     weights = loss_weights(torch.from_numpy(targets), tc.loss_lambda).float()
     if ctx.is_main:
-        write_text_atomic(out_dir / "config.yaml", to_yaml(cfg))  # the effective config
         log.info("loss weights (w_i = 1/(|mean_i| + %.2f std_i)):\n%s", tc.loss_lambda,
                  format_loss_weights(weights))
 
@@ -260,7 +285,7 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
             log.info("initialised %s", ", ".join(f"{m} from {p}" for m, p in source.items()))
     model.to(device)
     if tc.stage == "heads":
-        return _train_heads_stage(model, cfg, ds, val_paths, out_dir, weights, ctx)
+        return _train_heads_stage(model, cfg, ds, val_paths, run, weights, ctx)
     optimizer = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     start_epoch, history, best_score = 0, [], math.inf
     last_path, best_path = out_dir / LAST, out_dir / BEST
@@ -282,6 +307,7 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
             torch.set_rng_state(ckpt.rng_state["torch"])
         if ctx.is_main:
             log.info("resumed from %s after epoch %d", last_path, start_epoch)
+    run.start_writing()
 
     # The covariance head gets no gradient during the MSE warm-up (and the score decoder none
     # without the auxiliary loss): DDP must be told some parameters may be unused.
@@ -405,7 +431,7 @@ def _train(cfg: Config, data_dir: Path, out_dir: Path, resume: bool, ctx: DistCo
 
 
 def _train_heads_stage(model: RaciNet, cfg: Config, ds: FrameWindowDataset, val_paths: list[Path],
-                       out_dir: Path, weights: torch.Tensor, ctx: DistContext) -> TrainResult:
+                       run: _RunFolder, weights: torch.Tensor, ctx: DistContext) -> TrainResult:
     """``train.stage=heads`` (``hybrid/train/heads_stage.py``): single process, CPU tensors."""
     if ctx.enabled:
         raise ConfigError("train.stage=heads runs in one process; start it without torchrun")
@@ -414,6 +440,8 @@ def _train_heads_stage(model: RaciNet, cfg: Config, ds: FrameWindowDataset, val_
     cache_path = Path(cfg.train.heads_cache) if cfg.train.heads_cache else None
     key = encoding_key(model, cfg, [s.root for s in ds.sequences], val_paths)
     cached = load_encodings(cache_path, key, cfg) if cache_path is not None else None
+    run.start_writing()
+    out_dir = run.out_dir
     if cached is not None:
         train_enc, val_enc = cached
         log.info("heads stage: encodings from %s", cache_path)

@@ -24,10 +24,17 @@ def test_non_empty_run_folder_is_refused_before_any_data_is_read(tmp_path):
     assert sorted(p.name for p in run.iterdir()) == ["best.pt", "history.json", "last.pt", "notes.txt"]
 
 
-def test_overwrite_deletes_only_the_runs_own_outputs(tmp_path):
+def test_overwrite_deletes_only_the_runs_own_outputs_once_the_inputs_are_checked(tmp_path, tiny_dataset):
+    from hybrid.checkpoint import load_checkpoint
+    from hybrid.errors import DataError
+
     run = _earlier_run(tmp_path / "run")
-    prepare_run_folder(run, resume=False, overwrite=True)
-    assert sorted(p.name for p in run.iterdir()) == ["notes.txt"]
+    with pytest.raises(DataError, match="train/"):  # refused: the earlier run stays whole
+        train(tiny_config(), tmp_path / "no-such-data", run, overwrite=True)
+    assert sorted(p.name for p in run.iterdir()) == ["best.pt", "history.json", "last.pt", "notes.txt"]
+    train(tiny_config(), tiny_dataset, run, overwrite=True)
+    assert (run / "notes.txt").read_text() == "notes.txt"
+    assert load_checkpoint(run / "last.pt").epoch == 1
 
 
 def test_resume_keeps_the_run_and_removes_stale_temps(tmp_path):
