@@ -9,6 +9,7 @@ is killed between writing and renaming.
 """
 from __future__ import annotations
 
+import fnmatch
 import logging
 import os
 import re
@@ -161,20 +162,37 @@ def acquire_lock(out_dir: Path) -> int:
 class RunOutputs:
     """The outputs of one run into ``out_dir`` (a context manager holding the lock).
 
-    ``stage`` is where the run writes; :meth:`commit` moves everything into ``out_dir``.
+    ``patterns``: the command's outputs, as paths relative to ``out_dir`` or ``fnmatch``
+    patterns (``trajectories/*.txt``; ``*`` also crosses ``/``). ``stage`` is where the run
+    writes; :meth:`commit` moves everything into ``out_dir``.
+
     Raises (on entry):
         OutputError: another process holds ``out_dir``'s lock, or a file hybrid did not write
-            stands where one of ``relative_paths`` would go.
+            (or an input of this run) stands where an output would go.
     """
 
-    def __init__(self, out_dir: str | Path, relative_paths: Iterable[str],
+    def __init__(self, out_dir: str | Path, patterns: Iterable[str],
                  inputs: Iterable[str | Path | None] = ()) -> None:
         self.out_dir = Path(out_dir)
-        self.relative_paths = tuple(relative_paths)
+        self.patterns = tuple(patterns)
         # the run's own input files (--config, --checkpoint): never outputs, even if listed
         self.inputs = {Path(p).resolve() for p in inputs if p is not None}
         self.stage: Path | None = None
         self._lock_fd: int | None = None
+
+    def declared(self, rel: str) -> bool:
+        return any(fnmatch.fnmatchcase(rel, p) for p in self.patterns)
+
+    def _existing(self) -> list[str]:
+        """Files in ``out_dir`` that this command would write (its staging folders aside)."""
+        found = []
+        for p in self.out_dir.rglob("*"):
+            rel = p.relative_to(self.out_dir).as_posix()
+            if rel.startswith(STAGE_PREFIX) or not (p.is_file() or p.is_symlink()):
+                continue
+            if self.declared(rel):
+                found.append(rel)
+        return found
 
     def __enter__(self) -> "RunOutputs":
         import shutil
@@ -182,12 +200,12 @@ class RunOutputs:
         self._lock_fd = acquire_lock(self.out_dir)
         try:
             owned = _manifest(self.out_dir)
-            for rel in self.relative_paths:
+            for rel in self._existing():
                 target = self.out_dir / rel
                 if target.resolve() in self.inputs:
                     raise OutputError(f"{target}: an input of this run would be replaced by its "
                                       "output of the same name; move it or choose another --out")
-                if (target.is_file() or target.is_symlink()) and rel not in owned:
+                if rel not in owned:
                     raise OutputError(f"{target}: not written by hybrid (not in {MANIFEST}); it "
                                       "would be replaced by this run's output: move it or choose "
                                       "another --out")
@@ -221,8 +239,8 @@ class RunOutputs:
         import signal
         import threading
 
-        new = {str(p.relative_to(self.stage)) for p in self.stage.rglob("*") if p.is_file()}
-        unknown = sorted(new - set(self.relative_paths))
+        new = {p.relative_to(self.stage).as_posix() for p in self.stage.rglob("*") if p.is_file()}
+        unknown = sorted(r for r in new if not self.declared(r))
         if unknown:  # a programming error, not a user's: keep the traceback
             raise RuntimeError(f"RunOutputs: {unknown[0]} is not among the declared outputs")
         deferred: list[object] = []
@@ -235,10 +253,10 @@ class RunOutputs:
                 target = self.out_dir / rel
                 target.parent.mkdir(parents=True, exist_ok=True)
                 os.replace(self.stage / rel, target)
-            for rel in sorted(old - new):
-                if rel in self.relative_paths:
-                    (self.out_dir / rel).unlink(missing_ok=True)
-            _write_manifest(self.out_dir, new | (old - set(self.relative_paths)))
+            stale = {r for r in old - new if self.declared(r)}
+            for rel in sorted(stale):
+                (self.out_dir / rel).unlink(missing_ok=True)
+            _write_manifest(self.out_dir, (old - stale) | new)
         finally:
             if main:
                 signal.signal(signal.SIGINT, previous)

@@ -37,7 +37,7 @@ from hybrid.configio import to_yaml
 from hybrid.constants import US_PER_S
 from hybrid.data.sequence import BoreasSequence, find_sequences
 from hybrid.errors import DataError
-from hybrid.outdir import check_output_dir, clear_outputs
+from hybrid.outdir import RunOutputs, check_output_dir
 from hybrid.geometry import inverse
 from hybrid.metrics import evaluate_trajectory
 from hybrid.pipeline.inference import ground_truth_trajectory, resolve_device
@@ -423,6 +423,40 @@ def format_results(results: dict[str, dict[str, Any]]) -> tuple[str, dict[str, s
     return "\n".join(md), csvs
 
 
+EVALUATE_OUTPUTS = ("results.json", "results.md", "per_sequence.csv", "per_length.csv",
+                    "per_weather.csv", "summary.csv", "config.yaml", "plots/*/*_trajectories.png",
+                    "plots/*/*_masks.png", "trajectories/*.txt", "trajectories/*.tum")
+
+
+def _evaluate_models(models: list, seqs: list[Path], out_dir: Path, graph, source: str,
+                     use_gnss: bool, mode: str, plots: bool, cache_dir, open_loop_only: bool,
+                     initial_pose: str | None) -> str:
+    """Every model on every sequence; tables, plots and trajectories written under ``out_dir``."""
+    from tqdm import tqdm
+
+    results: dict[str, dict[str, Any]] = {}
+    for model in models:
+        spec = model.spec
+        plot_dir = out_dir / "plots" / model.name if plots else None
+        traj_root = out_dir / "trajectories" / model.name
+        per_seq = [evaluate_sequence(model, p, use_gnss, mode, plot_dir, cache_dir, open_loop_only,
+                                     initial_pose, traj_root / p.name)
+                   for p in tqdm(seqs, desc=f"evaluate {model.name}", unit="seq", disable=None)]
+        name = model.name
+        while name in results:
+            name += "'"
+        results[name] = {"spec": str(spec), "sequences": per_seq, "aggregate": aggregate(per_seq)}
+    _write_text_atomic(out_dir / "config.yaml",
+                       f"# graph settings shared by every model, from {source}\n"
+                       + to_yaml(dataclasses.replace(models[0].cfg, graph=graph)))
+    md, csvs = format_results(results)
+    _write_text_atomic(out_dir / "results.json", json.dumps(results, indent=2))
+    for fname, text in csvs.items():
+        _write_text_atomic(out_dir / fname, text)
+    _write_text_atomic(out_dir / "results.md", md + "\n")
+    return md
+
+
 def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str | Path,
              split: str = "test", use_gnss: bool = True, overrides: tuple[str, ...] = (),
              config_path: str | Path | None = None, device: str | None = None,
@@ -445,16 +479,7 @@ def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str |
     if not seqs:
         raise DataError(f"{root}: no sequences to evaluate")
     dev = resolve_device(device)
-    results: dict[str, dict[str, Any]] = {}
-    from tqdm import tqdm
-
-    # An earlier evaluation's tables, plots and trajectories must not stand beside this one's.
     out_root = check_output_dir(out_dir)
-    clear_outputs(out_root, ["results.json", "results.md", "per_sequence.csv", "per_length.csv",
-                             "per_weather.csv", "summary.csv", "config.yaml"]
-                  + [str(p.relative_to(out_root)) for pat in ("plots/*/*_trajectories.png", "plots/*/*_masks.png",
-                                                               "trajectories/**/*.txt", "trajectories/**/*.tum")
-                     for p in out_root.glob(pat)])
 
     # Every checkpoint loads and every sequence's tables are checked before any network runs.
     models = [_Model(str(spec), overrides, config_path, dev, train_dir=data_dir / "train")
@@ -463,24 +488,9 @@ def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str |
         for p in seqs:
             BoreasSequence(p, model.cfg.data).validate()
     graph, source = shared_graph(models)
-    for model in models:
-        spec = model.spec
-        plot_dir = Path(out_dir) / "plots" / model.name if plots else None
-        traj_root = Path(out_dir) / "trajectories" / model.name
-        per_seq = [evaluate_sequence(model, p, use_gnss, mode, plot_dir, cache_dir, open_loop_only,
-                                     initial_pose, traj_root / p.name)
-                   for p in tqdm(seqs, desc=f"evaluate {model.name}", unit="seq", disable=None)]
-        name = model.name
-        while name in results:
-            name += "'"
-        results[name] = {"spec": str(spec), "sequences": per_seq, "aggregate": aggregate(per_seq)}
-    out_dir = Path(out_dir)
-    _write_text_atomic(out_dir / "config.yaml",
-                       f"# graph settings shared by every model, from {source}\n"
-                       + to_yaml(dataclasses.replace(models[0].cfg, graph=graph)))
-    md, csvs = format_results(results)
-    _write_text_atomic(out_dir / "results.json", json.dumps(results, indent=2))
-    for fname, text in csvs.items():
-        _write_text_atomic(out_dir / fname, text)
-    _write_text_atomic(out_dir / "results.md", md + "\n")
+    # Staged, then moved into OUT (locked; a user's file in the way stops the run here).
+    with RunOutputs(out_root, EVALUATE_OUTPUTS, inputs=(config_path, *checkpoints)) as outputs:
+        md = _evaluate_models(models, seqs, outputs.stage, graph, source, use_gnss, mode, plots,
+                              cache_dir, open_loop_only, initial_pose)
+        outputs.commit()
     return md
