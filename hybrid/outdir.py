@@ -117,26 +117,35 @@ LOCK = ".hybrid.lock"
 STAGE_PREFIX = ".incoming-"
 
 
-def _manifest(out_dir: Path) -> set[str]:
+def _manifest(out_dir: Path) -> dict[str, list[int]]:
+    """``{relative path: [size, mtime_ns]}`` of the files hybrid wrote into ``out_dir``."""
     import json
 
     path = out_dir / MANIFEST
     if not path.is_file():
-        return set()
+        return {}
     try:
         listed = json.loads(path.read_text())
     except (OSError, ValueError) as err:
         raise OutputError(f"{path}: unreadable record of hybrid's outputs ({err}); delete it only "
                           "if every file it covered may go") from err
-    return {str(p) for p in listed} if isinstance(listed, list) else set()
+    if not isinstance(listed, dict):
+        raise OutputError(f"{path}: expected a mapping of hybrid's output files, found "
+                          f"{type(listed).__name__}")
+    return {str(k): v for k, v in listed.items()}
 
 
-def _write_manifest(out_dir: Path, files: set[str]) -> None:
+def _stat(path: Path) -> list[int]:
+    st = path.stat()
+    return [int(st.st_size), int(st.st_mtime_ns)]
+
+
+def _write_manifest(out_dir: Path, files: dict[str, list[int]]) -> None:
     import json
 
     from hybrid.data.fileio import write_text_atomic
 
-    write_text_atomic(out_dir / MANIFEST, json.dumps(sorted(files), indent=1))
+    write_text_atomic(out_dir / MANIFEST, json.dumps(dict(sorted(files.items())), indent=1))
 
 
 def acquire_lock(out_dir: Path) -> int:
@@ -205,10 +214,10 @@ class RunOutputs:
                 if target.resolve() in self.inputs:
                     raise OutputError(f"{target}: an input of this run would be replaced by its "
                                       "output of the same name; move it or choose another --out")
-                if rel not in owned:
-                    raise OutputError(f"{target}: not written by hybrid (not in {MANIFEST}); it "
-                                      "would be replaced by this run's output: move it or choose "
-                                      "another --out")
+                if rel not in owned or (owned[rel] and owned[rel] != _stat(target)):
+                    why = (f"not in {MANIFEST}" if rel not in owned else "changed since hybrid wrote it")
+                    raise OutputError(f"{target}: not written by hybrid ({why}); it would be "
+                                      "replaced by this run's output: move it or choose another --out")
             for old in self.out_dir.glob(STAGE_PREFIX + "*"):  # a killed run's staging folder
                 shutil.rmtree(old, ignore_errors=True)
             self.stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=self.out_dir))
@@ -248,15 +257,18 @@ class RunOutputs:
         previous = signal.signal(signal.SIGINT, lambda *a: deferred.append(a)) if main else None
         try:
             old = _manifest(self.out_dir)
-            _write_manifest(self.out_dir, old | new)  # both sets stay ours if this is cut short
+            written = {rel: _stat(self.stage / rel) for rel in new}  # a rename keeps both
+            _write_manifest(self.out_dir, {**old, **written})  # both sets stay ours if cut short
             for rel in sorted(new):
                 target = self.out_dir / rel
                 target.parent.mkdir(parents=True, exist_ok=True)
                 os.replace(self.stage / rel, target)
-            stale = {r for r in old - new if self.declared(r)}
+            stale = {r for r in set(old) - new if self.declared(r)}
             for rel in sorted(stale):
-                (self.out_dir / rel).unlink(missing_ok=True)
-            _write_manifest(self.out_dir, (old - stale) | new)
+                path = self.out_dir / rel
+                if path.is_file() and (not old[rel] or old[rel] == _stat(path)):
+                    path.unlink()  # a file changed since hybrid wrote it is the user's now: kept
+            _write_manifest(self.out_dir, {**{r: v for r, v in old.items() if r not in stale}, **written})
         finally:
             if main:
                 signal.signal(signal.SIGINT, previous)

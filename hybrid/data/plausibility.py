@@ -32,9 +32,9 @@ from hybrid.errors import DataError, SyncError
 DEG_PER_RAD = 180.0 / math.pi
 
 
-def _sustained_max(t_us: np.ndarray, norm: np.ndarray) -> tuple[float, int]:
+def _sustained_max(t_us: np.ndarray, norm: np.ndarray) -> tuple[float, int, int]:
     """Largest mean of ``norm`` over any ``SUSTAINED_WINDOW_S`` window, and that window's
-    first index (a running mean through cumulative sums, O(N))."""
+    first and end index (a running mean through cumulative sums, O(N))."""
     csum = np.concatenate([[0.0], np.cumsum(norm)])
     end = np.searchsorted(t_us, t_us + int(SUSTAINED_WINDOW_S * US_PER_S), side="left")
     count = end - np.arange(len(t_us))
@@ -43,7 +43,7 @@ def _sustained_max(t_us: np.ndarray, norm: np.ndarray) -> tuple[float, int]:
         full = count > 0
     means = np.where(full, (csum[end] - csum[:-1]) / np.maximum(count, 1), 0.0)
     i = int(np.argmax(means))
-    return float(means[i]), i
+    return float(means[i]), i, int(end[i])
 
 
 def check_imu_plausible(imu: ImuData, path: str | Path) -> None:
@@ -57,16 +57,18 @@ def check_imu_plausible(imu: ImuData, path: str | Path) -> None:
         raise DataError(f"{path}: the plausibility check needs body-frame samples, got {imu.frame.value}")
     if len(imu) < 2:
         return
-    gyro, i = _sustained_max(imu.t_us, np.linalg.norm(imu.omega, axis=1))
+    gyro, i, e = _sustained_max(imu.t_us, np.linalg.norm(imu.omega, axis=1))
     if gyro > MAX_SUSTAINED_GYRO_RPS:
-        cause = ("the file looks like deg/s, not rad/s" if gyro / DEG_PER_RAD <= MAX_SUSTAINED_GYRO_RPS
-                 else "a saturated or corrupt gyro")
+        pinned = np.ptp(imu.omega[i:max(e, i + 1)], axis=0).max() < 1e-9  # one value held: a clipped sensor
+        cause = ("a saturated gyro (one value held)" if pinned else
+                 "the file looks like deg/s, not rad/s" if gyro / DEG_PER_RAD <= MAX_SUSTAINED_GYRO_RPS
+                 else "a corrupt gyro")
         raise DataError(f"{path}: angular rate of {gyro:.3g} rad/s held for {SUSTAINED_WINDOW_S:g} s "
                         f"from {int(imu.t_us[i])} µs; a road vehicle stays below "
                         f"{MAX_SUSTAINED_GYRO_RPS:g} rad/s ({cause})")
     g_ref = GRAVITY_MPS2 if imu.gravity_included else 0.0
     acc_dyn = imu.acc - np.array([0.0, 0.0, g_ref])
-    acc, i = _sustained_max(imu.t_us, np.linalg.norm(acc_dyn, axis=1))
+    acc, i, _ = _sustained_max(imu.t_us, np.linalg.norm(acc_dyn, axis=1))
     if acc > MAX_SUSTAINED_ACC_MPS2:
         raise DataError(f"{path}: specific force {acc:.3g} m/s^2 away from gravity, held for "
                         f"{SUSTAINED_WINDOW_S:g} s from {int(imu.t_us[i])} µs; a road vehicle stays "
