@@ -151,3 +151,27 @@ def checkpoint_nan(src: Path, dst: Path) -> Path:
 def config_with_typo(path: Path) -> Path:
     path.write_text("grpah:\n  use_imu: true\n")
     return path
+
+
+def bag_with_corrupt_radar(src: Path, dst: Path, index: int = 3) -> int:
+    """A copy of bag ``src`` whose radar message ``index`` lost half its bytes; returns the
+    message's stamp [µs]."""
+    from hybrid.ros import messages as m
+    from hybrid.ros.bag import _BagReader, _BagWriter
+    from hybrid.ros.config import RosConfig
+
+    radar_topic, stamp, k = RosConfig().radar_topic, -1, 0
+    reader = _BagReader(src)
+    try:
+        with _BagWriter(dst, None) as out:
+            for conn, t_ns, raw in reader.reader.messages():
+                msg = reader.reader.deserialize(raw, conn.msgtype)
+                if conn.topic == radar_topic:
+                    if k == index:
+                        msg = dataclasses.replace(msg, data=msg.data[: len(msg.data) // 2])
+                        stamp = m.stamp_us(msg)
+                    k += 1
+                out.write(conn.topic, conn.msgtype, t_ns // 1000, msg)
+    finally:
+        reader.close()
+    return stamp

@@ -37,7 +37,7 @@ from hybrid.configio import to_yaml
 from hybrid.constants import US_PER_S
 from hybrid.data.sequence import BoreasSequence, find_sequences
 from hybrid.errors import DataError
-from hybrid.outdir import RunOutputs, check_output_dir
+from hybrid.outdir import RunOutputs, check_output_dir, safe_name
 from hybrid.geometry import inverse
 from hybrid.metrics import evaluate_trajectory
 from hybrid.pipeline.inference import ground_truth_trajectory, resolve_device
@@ -182,7 +182,8 @@ class _Model:
             return self.relative_poses(seq)
         from hybrid.data.frames import build_frames
 
-        path = Path(cache_dir) / self.name / f"{seq.name}.npz"
+        seq_name = safe_name(seq.root.resolve().name, "sequence")  # "." or ".." must not climb
+        path = Path(cache_dir) / safe_name(self.name, "model") / f"{seq_name}.npz"
         rel, why = load_relative_poses(path, build_frames(seq, self.cfg.data), self.source())
         if rel is not None:
             log.info("%s: %s relative poses from %s", seq.name, self.name, path)
@@ -440,7 +441,7 @@ def _evaluate_models(models: list, seqs: list[Path], out_dir: Path, graph, sourc
         plot_dir = out_dir / "plots" / model.name if plots else None
         traj_root = out_dir / "trajectories" / model.name
         per_seq = [evaluate_sequence(model, p, use_gnss, mode, plot_dir, cache_dir, open_loop_only,
-                                     initial_pose, traj_root / p.name)
+                                     initial_pose, traj_root / safe_name(p.resolve().name, "sequence"))
                    for p in tqdm(seqs, desc=f"evaluate {model.name}", unit="seq", disable=None)]
         name = model.name
         while name in results:

@@ -46,3 +46,23 @@ def test_bag_name_cannot_reach_outside_the_output(sequence, tmp_path, kind):
     assert sorted(p.name for p in victim.iterdir()) == ["precious.txt"]
     assert ".." not in seq.name and "/" not in seq.name
     assert BagSource(bag).name == seq.name
+
+
+def test_corrupt_radar_message_is_skipped_naming_bag_and_stamp(sequence, tmp_path, tiny_checkpoint):
+    import os
+    import subprocess
+    import sys
+
+    import hostile
+
+    bag = export_bag(sequence, tmp_path / "good.bag")
+    bad = tmp_path / "bad.bag"
+    stamp = hostile.bag_with_corrupt_radar(bag, bad)
+    proc = subprocess.run([sys.executable, "-m", "hybrid.cli", "-q", "run-sequence", str(bad),
+                           "--checkpoint", str(tiny_checkpoint), "--out", str(tmp_path / "out")],
+                          capture_output=True, text=True, timeout=600, env=dict(os.environ, OMP_NUM_THREADS="1"))
+    assert proc.returncode == 0, proc.stderr
+    skipped = [ln for ln in proc.stderr.splitlines() if "unusable, skipped" in ln]
+    assert len(skipped) == 1 and str(bad) in skipped[0] and f"{stamp} µs" in skipped[0], proc.stderr
+    imported = next((tmp_path / "out" / "sequence").iterdir())
+    assert len(list((imported / "radar").glob("*.png"))) == len(list((sequence / "radar").glob("*.png"))) - 1
