@@ -13,7 +13,7 @@ from typing import Any
 
 from graphs.config import GraphConfig
 from hybrid.config_files import CONFIG_DIR, DEFAULT_CONFIG, resolve_config_file  # noqa: F401
-from hybrid.configio import build_dataclass, merge, parse_overrides, read_yaml, to_dict
+from hybrid.configio import build_dataclass, check_known_keys, merge, parse_overrides, read_yaml, to_dict
 from hybrid.data.config import DataConfig
 from hybrid.ros.config import RosConfig
 from hybrid.sim.config import SimConfig
@@ -54,7 +54,9 @@ def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str
     Raises:
         ConfigError: unknown keys (listed), wrong types, unreadable file.
     """
-    raw: dict[str, Any] = read_yaml(resolve_config_file(path) if path is not None else DEFAULT_CONFIG)
+    file = resolve_config_file(path) if path is not None else DEFAULT_CONFIG
+    raw: dict[str, Any] = read_yaml(file)
+    check_known_keys(Config, raw, str(file))  # an unknown key is named with its file
     raw = merge(raw, parse_overrides(list(overrides)))
     return build_dataclass(Config, raw)
 
