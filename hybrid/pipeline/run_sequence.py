@@ -224,9 +224,31 @@ def _write_outputs(outputs: RunOutputs, seq: BoreasSequence, est, cfg, checkpoin
     shown = {"open loop": est.open_loop, "smoothed": base.trajectory}
     if gt is not None:
         shown = {"ground truth": gt, **shown}
-    gnss_xy = None
     if "smoothed_gnss" in est.runs:
         shown["smoothed + GNSS"] = est.runs["smoothed_gnss"].trajectory
+    files += _plots(plot_dir, seq, est, shown, metrics, gt)
+    if gt is not None:
+        body = format_comparison(metrics)
+        length = gt.path_length_m()
+    else:
+        body = NO_GT
+        length = est.open_loop.path_length_m()
+    files = [outputs.final(f) for f in files]
+    outputs.commit()
+    if rerun_path is not None:
+        files.append(viewer.write_recording(rerun_path, *viewer.records_from_run(
+            seq, rel.frames, cfg.data, shown, capture, base.result), title=seq.name))
+    table = (f"{seq.name} ({seq.weather}), {n_frames} frames, {length:.0f} m, mode {mode}\n\n"
+             + body + f"\n\nwritten to {out_dir}")
+    return RunSummary(metrics=metrics, table=table, out_dir=out_dir, files=files)
+
+
+def _plots(plot_dir: Path, seq: BoreasSequence, est, shown: dict, metrics: dict[str, Any],
+           gt) -> list[Path]:
+    """The run's plots (module docstring); the error plots only with ground truth."""
+    rel, base, files = est.replay.rel, est.runs["smoothed"], []
+    gnss_xy = None
+    if "smoothed_gnss" in est.runs:
         gnss_xy = np.array([f.pos_enu[:2] for f in est.runs["smoothed_gnss"].gnss_fixes]).reshape(-1, 2)
     files.append(plots.plot_trajectories(plot_dir / "trajectories.png", shown, gnss_xy,
                                          f"{seq.name} ({seq.weather})"))
@@ -243,16 +265,4 @@ def _write_outputs(outputs: RunOutputs, seq: BoreasSequence, est, cfg, checkpoin
         files.append(plots.plot_covariance_ellipses(plot_dir / "covariance_ellipses.png", gt,
                                                     base.trajectory, res.cov_rot_trans,
                                                     res.T_w_b[:, :3, :3]))
-        body = format_comparison(metrics)
-        length = gt.path_length_m()
-    else:
-        body = NO_GT
-        length = est.open_loop.path_length_m()
-    files = [outputs.final(f) for f in files]
-    outputs.commit()
-    if rerun_path is not None:
-        files.append(viewer.write_recording(rerun_path, *viewer.records_from_run(
-            seq, rel.frames, cfg.data, shown, capture, base.result), title=seq.name))
-    table = (f"{seq.name} ({seq.weather}), {n_frames} frames, {length:.0f} m, mode {mode}\n\n"
-             + body + f"\n\nwritten to {out_dir}")
-    return RunSummary(metrics=metrics, table=table, out_dir=out_dir, files=files)
+    return files
