@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -165,7 +166,7 @@ def prepare_run_folder(out_dir: Path, resume: bool, overwrite: bool, is_main: bo
 
     A non-empty folder is an earlier run: continued with ``resume``, restarted with
     ``overwrite`` (its ``last.pt``, ``best.pt`` and ``history.json`` deleted once config,
-    checkpoints and data have been checked: :func:`_start_writing`), else refused, so
+    checkpoints and data have been checked: :meth:`_RunFolder.start_writing`), else refused, so
     a typo in ``--out`` cannot overwrite a week of training. Stale temp files of a killed
     checkpoint write (``.last.pt.*.tmp``) are removed (main process only).
 
@@ -231,8 +232,6 @@ class _RunFolder:
 
     def release(self) -> None:
         if self._lock is not None:
-            import os
-
             os.close(self._lock)
             self._lock = None
 
