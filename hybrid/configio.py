@@ -232,19 +232,21 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     return dict(data)
 
 
-def check_known_keys(cls: type, mapping: Mapping[str, Any], where: str) -> None:
+def check_known_keys(cls: type, mapping: Mapping[str, Any], where: str, prefix: str = "") -> None:
     """Refuse keys that no field of dataclass ``cls`` (or of its nested dataclasses) has,
     without building it (a partial file need not be a valid config on its own).
 
     Raises:
-        ConfigError: the first unknown key, named with its path and ``where`` (the file).
+        ConfigError: the unknown keys of the first section that has any, each with its path,
+            after ``where`` (the file).
     """
     hints = typing.get_type_hints(cls)
     fields = {f.name for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(set(mapping) - fields)
+    if unknown:
+        raise ConfigError(f"{where}: unknown config key(s) {', '.join(prefix + k for k in unknown)}; "
+                          f"section {cls.__name__} accepts: {', '.join(sorted(fields))}")
     for key, value in mapping.items():
-        if key not in fields:
-            raise ConfigError(f"{where}: unknown config key {key!r} in {cls.__name__}; accepts: "
-                              f"{', '.join(sorted(fields))}")
         tp = hints[key]
         if dataclasses.is_dataclass(tp) and isinstance(value, Mapping):
-            check_known_keys(tp, value, f"{where}: {key}")
+            check_known_keys(tp, value, where, f"{prefix}{key}.")

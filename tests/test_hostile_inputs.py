@@ -156,7 +156,7 @@ def test_nan_weights_name_the_checkpoint(seq, tiny_checkpoint, tmp_path):
 
 def test_unknown_config_section_is_refused_with_a_checkpoint(seq, tiny_checkpoint, tmp_path):
     typo = hostile.config_with_typo(tmp_path / "typo.yaml")
-    one_line_error(*_run(seq, tiny_checkpoint, tmp_path / "out", "--config", typo), typo, "'grpah'")
+    one_line_error(*_run(seq, tiny_checkpoint, tmp_path / "out", "--config", typo), typo, "grpah")
 
 
 # --- 4. user files are never lost ---------------------------------------------------------------
