@@ -40,7 +40,7 @@ class Case:
     quick: bool = True
 
 
-def _run(ckpt_or_none=None, *extra, gnss=False, seq_edit=None, ckpt_edit=None):
+def _run(*extra, gnss=False, seq_edit=None, ckpt_edit=None):
     """A ``run-sequence`` case on a copy of the valid drive, edited by ``seq_edit``."""
     def build(ctx: Ctx, d: Path, marker: Path):
         seq = ctx.seq

@@ -31,12 +31,10 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))  # the shared case builders (tests/hostile.py, tests/tiny.py)
 
-import hostile  # noqa: E402
 from bad_input_cases import CASES, Case, Ctx  # noqa: E402
 
 OUTCOMES = ("one-line error", "warning + correct result", "correct result", "silent",

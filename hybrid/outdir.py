@@ -1,11 +1,14 @@
-"""Output folders of the commands: fail early on an unusable ``--out``, never mix two runs.
+"""Output folders of the commands: fail early on an unusable ``--out``, never mix two runs,
+never touch a file hybrid did not write.
 
 ``check_output_dir`` runs before any expensive work (a file where a folder is expected, a
-folder that cannot be written). ``clear_outputs`` removes a command's own known outputs of an
-earlier run just before the new ones are written, so a folder never holds a ``smoothed_gnss``
-trajectory of one run beside the ``metrics.json`` of another; files it does not know are left.
-``remove_stale_temps`` deletes the ``.NAME.*.tmp`` files an atomic write leaves when the process
-is killed between writing and renaming.
+folder that cannot be written). :class:`RunOutputs` holds ``--out``'s lock while a run works,
+stages its outputs inside ``--out`` and moves them in at the end, replacing or removing only
+the files its manifest lists (see the section below). ``clear_outputs`` removes named outputs
+(``train --overwrite``: the earlier run's checkpoints). ``remove_stale_temps`` deletes the
+``.NAME.*.tmp`` files an atomic write leaves when the process is killed between writing and
+renaming. ``safe_name`` and ``path_below`` keep names read from files from becoming paths
+outside a folder.
 """
 from __future__ import annotations
 
