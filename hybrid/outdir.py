@@ -120,8 +120,8 @@ LOCK = ".hybrid.lock"
 STAGE_PREFIX = ".incoming-"
 
 
-def _manifest(out_dir: Path) -> dict[str, list[int]]:
-    """``{relative path: [size, mtime_ns]}`` of the files hybrid wrote into ``out_dir``."""
+def _manifest(out_dir: Path) -> dict[str, list]:
+    """``{relative path: [size, mtime_ns, command]}`` of the files hybrid wrote into ``out_dir``."""
     import json
 
     path = out_dir / MANIFEST
@@ -143,7 +143,7 @@ def _stat(path: Path) -> list[int]:
     return [int(st.st_size), int(st.st_mtime_ns)]
 
 
-def _write_manifest(out_dir: Path, files: dict[str, list[int]]) -> None:
+def _write_manifest(out_dir: Path, files: dict[str, list]) -> None:
     import json
 
     from hybrid.data.fileio import write_text_atomic
@@ -184,8 +184,9 @@ class RunOutputs:
     """
 
     def __init__(self, out_dir: str | Path, patterns: Iterable[str],
-                 inputs: Iterable[str | Path | None] = ()) -> None:
+                 inputs: Iterable[str | Path | None] = (), command: str = "") -> None:
         self.out_dir = Path(out_dir)
+        self.command = command  # another command's files in the same folder are not stale here
         self.patterns = tuple(patterns)
         # the run's own input files (--config, --checkpoint): never outputs, even if listed
         self.inputs = {Path(p).resolve() for p in inputs if p is not None}
@@ -217,7 +218,7 @@ class RunOutputs:
                 if target.resolve() in self.inputs:
                     raise OutputError(f"{target}: an input of this run would be replaced by its "
                                       "output of the same name; move it or choose another --out")
-                if rel not in owned or (owned[rel] and owned[rel] != _stat(target)):
+                if rel not in owned or owned[rel][:2] != _stat(target):
                     why = (f"not in {MANIFEST}" if rel not in owned else "changed since hybrid wrote it")
                     raise OutputError(f"{target}: not written by hybrid ({why}); it would be "
                                       "replaced by this run's output: move it or choose another --out")
@@ -260,16 +261,17 @@ class RunOutputs:
         previous = signal.signal(signal.SIGINT, lambda *a: deferred.append(a)) if main else None
         try:
             old = _manifest(self.out_dir)
-            written = {rel: _stat(self.stage / rel) for rel in new}  # a rename keeps both
+            # size and mtime survive the rename: the record identifies the file we wrote
+            written = {rel: _stat(self.stage / rel) + [self.command] for rel in new}
             _write_manifest(self.out_dir, {**old, **written})  # both sets stay ours if cut short
             for rel in sorted(new):
                 target = self.out_dir / rel
                 target.parent.mkdir(parents=True, exist_ok=True)
                 os.replace(self.stage / rel, target)
-            stale = {r for r in set(old) - new if self.declared(r)}
+            stale = {r for r in set(old) - new if self.declared(r) and old[r][2:] == [self.command]}
             for rel in sorted(stale):
                 path = self.out_dir / rel
-                if path.is_file() and (not old[rel] or old[rel] == _stat(path)):
+                if path.is_file() and old[rel][:2] == _stat(path):
                     path.unlink()  # a file changed since hybrid wrote it is the user's now: kept
             _write_manifest(self.out_dir, {**{r: v for r, v in old.items() if r not in stale}, **written})
         finally:

@@ -490,7 +490,8 @@ def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str |
             BoreasSequence(p, model.cfg.data).validate()
     graph, source = shared_graph(models)
     # Staged, then moved into OUT (locked; a user's file in the way stops the run here).
-    with RunOutputs(out_root, EVALUATE_OUTPUTS, inputs=(config_path, *checkpoints)) as outputs:
+    with RunOutputs(out_root, EVALUATE_OUTPUTS, inputs=(config_path, *checkpoints),
+                    command="evaluate") as outputs:
         md = _evaluate_models(models, seqs, outputs.stage, graph, source, use_gnss, mode, plots,
                               cache_dir, open_loop_only, initial_pose)
         outputs.commit()

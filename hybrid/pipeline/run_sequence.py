@@ -155,7 +155,9 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     if use_gnss:
         _check_gnss_usable(seq)
 
-    with RunOutputs(out_dir, RUN_OUTPUTS, inputs=(config_path, checkpoint)) as outputs:  # locked; a user's file in the way stops here
+    # Locked against a second run; a user's file where an output goes stops the run here.
+    with RunOutputs(out_dir, RUN_OUTPUTS, inputs=(config_path, checkpoint),
+                    command="run-sequence") as outputs:
         with viewer.RadarMatchCapture(model) if rerun_path else contextlib.nullcontext() as capture:
             est = estimate_sequence(seq, model, cfg, mode, use_gnss, initial_pose, dev, progress)
         summary = _write_outputs(outputs, seq, est, cfg, checkpoint, mode, rerun_path, capture)
