@@ -49,7 +49,7 @@ from hybrid.errors import DataError
 from hybrid.evaluation import ground_truth_trajectory, smooth, truth_and_open_loop
 from hybrid.geometry import inverse
 from hybrid.metrics import evaluate_trajectory
-from hybrid.outdir import check_output_dir, clear_outputs, write_output_text
+from hybrid.outdir import RunOutputs, check_output_dir, safe_name, write_output_text
 from hybrid.report import NEES_NOTE, markdown_table
 
 log = logging.getLogger(__name__)
@@ -177,7 +177,8 @@ class _Model:
             return self.relative_poses(seq)
         from hybrid.data.frames import build_frames
 
-        path = Path(cache_dir) / self.name / f"{seq.name}.npz"
+        seq_name = safe_name(seq.root.resolve().name, "sequence")  # "." or ".." must not climb
+        path = Path(cache_dir) / safe_name(self.name, "model") / f"{seq_name}.npz"
         rel, why = load_relative_poses(path, build_frames(seq, self.cfg.data), self.source())
         if rel is not None:
             log.info("%s: %s relative poses from %s", seq.name, self.name, path)
@@ -428,6 +429,40 @@ def format_results(results: dict[str, dict[str, Any]]) -> tuple[str, dict[str, s
     return "\n".join(md), csvs
 
 
+EVALUATE_OUTPUTS = ("results.json", "results.md", "per_sequence.csv", "per_length.csv",
+                    "per_weather.csv", "summary.csv", "config.yaml", "plots/*/*_trajectories.png",
+                    "plots/*/*_masks.png", "trajectories/*.txt", "trajectories/*.tum")
+
+
+def _evaluate_models(models: list, seqs: list[Path], out_dir: Path, graph, source: str,
+                     use_gnss: bool, mode: str, plots: bool, cache_dir, open_loop_only: bool,
+                     initial_pose: str | None) -> str:
+    """Every model on every sequence; tables, plots and trajectories written under ``out_dir``."""
+    from tqdm import tqdm
+
+    results: dict[str, dict[str, Any]] = {}
+    for model in models:
+        spec = model.spec
+        plot_dir = out_dir / "plots" / model.name if plots else None
+        traj_root = out_dir / "trajectories" / model.name
+        per_seq = [evaluate_sequence(model, p, use_gnss, mode, plot_dir, cache_dir, open_loop_only,
+                                     initial_pose, traj_root / safe_name(p.resolve().name, "sequence"))
+                   for p in tqdm(seqs, desc=f"evaluate {model.name}", unit="seq", disable=None)]
+        name = model.name
+        while name in results:
+            name += "'"
+        results[name] = {"spec": str(spec), "sequences": per_seq, "aggregate": aggregate(per_seq)}
+    write_output_text(out_dir / "config.yaml",
+                      f"# graph settings shared by every model, from {source}\n"
+                      + to_yaml(dataclasses.replace(models[0].cfg, graph=graph)))
+    md, csvs = format_results(results)
+    write_output_text(out_dir / "results.json", json.dumps(results, indent=2))
+    for fname, text in csvs.items():
+        write_output_text(out_dir / fname, text)
+    write_output_text(out_dir / "results.md", md + "\n")
+    return md
+
+
 def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str | Path,
              split: str = "test", use_gnss: bool = True, overrides: tuple[str, ...] = (),
              config_path: str | Path | None = None, device: str | None = None,
@@ -450,16 +485,7 @@ def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str |
     if not seqs:
         raise DataError(f"{root}: no sequences to evaluate")
     dev = resolve_device(device)
-    results: dict[str, dict[str, Any]] = {}
-    from tqdm import tqdm
-
-    # An earlier evaluation's tables, plots and trajectories must not stand beside this one's.
     out_root = check_output_dir(out_dir)
-    clear_outputs(out_root, ["results.json", "results.md", "per_sequence.csv", "per_length.csv",
-                             "per_weather.csv", "summary.csv", "config.yaml"]
-                  + [str(p.relative_to(out_root)) for pat in ("plots/*/*_trajectories.png", "plots/*/*_masks.png",
-                                                               "trajectories/**/*.txt", "trajectories/**/*.tum")
-                     for p in out_root.glob(pat)])
 
     # Every checkpoint loads and every sequence's tables are checked before any network runs.
     models = [_Model(str(spec), overrides, config_path, dev, train_dir=data_dir / "train")
@@ -468,24 +494,10 @@ def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str |
         for p in seqs:
             BoreasSequence(p, model.cfg.data).validate()
     graph, source = shared_graph(models)
-    for model in models:
-        spec = model.spec
-        plot_dir = Path(out_dir) / "plots" / model.name if plots else None
-        traj_root = Path(out_dir) / "trajectories" / model.name
-        per_seq = [evaluate_sequence(model, p, use_gnss, mode, plot_dir, cache_dir, open_loop_only,
-                                     initial_pose, traj_root / p.name)
-                   for p in tqdm(seqs, desc=f"evaluate {model.name}", unit="seq", disable=None)]
-        name = model.name
-        while name in results:
-            name += "'"
-        results[name] = {"spec": str(spec), "sequences": per_seq, "aggregate": aggregate(per_seq)}
-    out_dir = Path(out_dir)
-    write_output_text(out_dir / "config.yaml",
-                       f"# graph settings shared by every model, from {source}\n"
-                       + to_yaml(dataclasses.replace(models[0].cfg, graph=graph)))
-    md, csvs = format_results(results)
-    write_output_text(out_dir / "results.json", json.dumps(results, indent=2))
-    for fname, text in csvs.items():
-        write_output_text(out_dir / fname, text)
-    write_output_text(out_dir / "results.md", md + "\n")
+    # Staged, then moved into OUT (locked; a user's file in the way stops the run here).
+    with RunOutputs(out_root, EVALUATE_OUTPUTS, inputs=(config_path, *checkpoints),
+                    command="evaluate") as outputs:
+        md = _evaluate_models(models, seqs, outputs.stage, graph, source, use_gnss, mode, plots,
+                              cache_dir, open_loop_only, initial_pose)
+        outputs.commit()
     return md

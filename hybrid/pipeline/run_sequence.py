@@ -3,7 +3,9 @@
 Without a sequence argument it simulates the embedded default sequence (seeded, so always the
 same) into ``OUT/default-sequence/`` and runs the shipped checkpoint on it.
 
-Outputs in ``OUT/`` (each written atomically):
+Outputs in ``OUT/`` (written into a staging folder inside ``OUT`` and moved in when the run has
+produced all of them, under ``OUT``'s lock; only files of hybrid's manifest are replaced,
+:class:`hybrid.outdir.RunOutputs`):
 ``metrics.json`` (one :meth:`hybrid.metrics.OdometryResult.to_dict` per trajectory: the
 ``kitti_2d`` and ``kitti_3d`` protocols, ATE, NEES); ``trajectories/`` with, per trajectory
 (``open_loop``, ``smoothed``, ``smoothed_gnss``), ``<name>_radar.{txt,tum}`` as estimated (radar
@@ -31,11 +33,11 @@ from hybrid.consistency import pose_consistency, relative_pose_consistency
 from hybrid.constants import US_PER_S
 from hybrid.data.sequence import BoreasSequence
 from hybrid.engine.inference import resolve_device
-from hybrid.errors import CheckpointError
+from hybrid.errors import CheckpointError, DataError
 from hybrid.evaluation import anchor_to_ground_truth, ground_truth_trajectory
 from hybrid.geometry import inverse
 from hybrid.metrics import evaluate_trajectory
-from hybrid.outdir import check_output_dir, clear_outputs, remove_stale_temps, write_output_text
+from hybrid.outdir import RunOutputs, check_output_dir, remove_stale_temps, write_output_text
 from hybrid.pipeline import plots
 from hybrid.report import format_comparison
 
@@ -51,8 +53,8 @@ DEFAULT_WEATHER = "snow"
 DEFAULT_SEED = 11
 DEFAULT_SEQUENCE_DIR = "default-sequence"
 NO_GT = "no ground truth (applanix/radar_poses.csv): no error can be computed"
-# Every file a run may write (relative to OUT); cleared before a run writes its own, so that an
-# earlier run's files never stand beside this one's.
+# Every file a run may write (relative to OUT): the earlier run's files of these names that this
+# run does not write are removed when it moves its own in, so the two never stand side by side.
 _TRAJ_NAMES = ("open_loop", "smoothed", "smoothed_gnss")
 RUN_OUTPUTS = ("metrics.json", "config.yaml",
                *(f"trajectories/{sub}{n}_{frame}{ext}"
@@ -81,6 +83,26 @@ def _write_cov_csv(path: Path, t_us: np.ndarray, cov: np.ndarray) -> Path:
     lines = [header] + [f"{int(t)}," + ",".join(f"{v:.9g}" for v in c.ravel())
                         for t, c in zip(t_us, cov)]
     return write_output_text(path, "\n".join(lines) + "\n")
+
+
+def _check_gnss_usable(seq: BoreasSequence) -> None:
+    """``--gnss`` needs fixes during the drive: from ``gnss.csv``, else derived from ground truth.
+
+    Raises:
+        DataError: ``gnss.csv`` holds no fix inside the radar's time span, or there is neither
+            the file nor ground truth to derive fixes from.
+    """
+    fixes = seq.gnss()
+    if fixes is None:
+        if not seq.has_poses("radar"):
+            raise DataError(f"{seq.gnss_path}: --gnss, but the file is missing and there is no ground "
+                            "truth (applanix/radar_poses.csv) to derive fixes from")
+        return
+    t0, t1 = int(seq.radar_stamps_us[0]), int(seq.radar_stamps_us[-1])
+    inside = int(((fixes.t_us >= t0) & (fixes.t_us <= t1)).sum())
+    if inside < 2:
+        raise DataError(f"{seq.gnss_path}: --gnss, but the file holds {inside} fix(es) within the "
+                        f"radar's [{t0}, {t1}] µs ({len(fixes.t_us)} in all); need at least 2")
 
 
 def default_sequence(out_dir: Path) -> Path:
@@ -126,33 +148,42 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     seq_path = Path(sequence) if sequence is not None else default_sequence(out_dir)
     seq = BoreasSequence(seq_path, cfg.data)
     seq.validate()  # every table, the calibration and metadata, before the network runs
+    if use_gnss:
+        _check_gnss_usable(seq)
 
-    with viewer.RadarMatchCapture(model) if rerun_path else contextlib.nullcontext() as capture:
-        est = estimate_sequence(seq, model, cfg, mode, use_gnss, initial_pose, dev, progress)
-    rp = est.replay
-    rel = rp.rel
-    n_frames = len(rel.frames)
-    n_cam_missing = int((rel.flags[:, 0] < 0.5).sum())
-    if n_cam_missing and cfg.model.use_camera:  # a radar + IMU model never reads the camera
-        log.warning("%s: %d of %d frames without a valid camera pair: the network ran with the "
-                    "camera flagged missing", seq.name, n_cam_missing, n_frames)
-    T_b_r = seq.calib.T_applanix_radar
-    has_gt = seq.has_poses("radar")
-    gt = None
-    if has_gt:
-        gt = ground_truth_trajectory(seq, rp.state_t_us, "radar")
-        est = anchor_to_ground_truth(est, gt.T_world_sensor[0] @ inverse(T_b_r))
+    # Locked against a second run; a user's file where an output goes stops the run here.
+    with RunOutputs(out_dir, RUN_OUTPUTS, inputs=(config_path, checkpoint),
+                    command="run-sequence") as outputs:
+        with viewer.RadarMatchCapture(model) if rerun_path else contextlib.nullcontext() as capture:
+            est = estimate_sequence(seq, model, cfg, mode, use_gnss, initial_pose, dev, progress)
+        rp = est.replay
+        rel = rp.rel
+        n_frames = len(rel.frames)
+        n_cam_missing = int((rel.flags[:, 0] < 0.5).sum())
+        if n_cam_missing and cfg.model.use_camera:  # a radar + IMU model never reads the camera
+            log.warning("%s: %d of %d frames without a valid camera pair: the network ran with the "
+                        "camera flagged missing", seq.name, n_cam_missing, n_frames)
+        T_b_r = seq.calib.T_applanix_radar
+        has_gt = seq.has_poses("radar")
+        gt = None
+        if has_gt:
+            gt = ground_truth_trajectory(seq, rp.state_t_us, "radar")
+            est = anchor_to_ground_truth(est, gt.T_world_sensor[0] @ inverse(T_b_r))
 
-    metrics: dict[str, Any] = {
-        "sequence": seq.name, "weather": seq.weather, "checkpoint": str(checkpoint),
-        "mode": mode, "frames": n_frames,
-        "path_length_m": gt.path_length_m() if gt is not None else est.open_loop.path_length_m(),
-        "network_ms_per_frame": 1e3 * rp.network_seconds / n_frames,
-        "ground_truth": has_gt,
-    }
-    files = _write_results(out_dir, seq, est, cfg, gt, metrics)
-    shown = _shown_trajectories(est, gt)
-    files += _plot_run(out_dir / "plots", seq, est, gt, metrics, shown)
+        metrics: dict[str, Any] = {
+            "sequence": seq.name, "weather": seq.weather, "checkpoint": str(checkpoint),
+            "mode": mode, "frames": n_frames,
+            "path_length_m": gt.path_length_m() if gt is not None else est.open_loop.path_length_m(),
+            "network_ms_per_frame": 1e3 * rp.network_seconds / n_frames,
+            "ground_truth": has_gt,
+        }
+        for folder in (out_dir, out_dir / "trajectories", out_dir / "plots"):  # a killed run's temps
+            remove_stale_temps(folder)
+        files = _write_results(outputs.stage, seq, est, cfg, gt, metrics)
+        shown = _shown_trajectories(est, gt)
+        files += _plot_run(outputs.stage / "plots", seq, est, gt, metrics, shown)
+        files = [outputs.final(f) for f in files]
+        outputs.commit()
     if gt is not None:
         body, length = format_comparison(metrics), gt.path_length_m()
     else:
@@ -186,16 +217,14 @@ def _stats(name: str, est, cfg, gt, n_frames: int, T_b_r: np.ndarray) -> dict[st
 def _write_results(out_dir: Path, seq: BoreasSequence, est, cfg, gt, metrics: dict[str, Any]
                    ) -> list[Path]:
     """One result record per trajectory into ``metrics`` (both Boreas protocols, ATE,
-    consistency), and the files: each trajectory with its ground truth beside it (the numbers
-    are computed on those), the marginal covariances, metrics.json, config.yaml."""
+    consistency), and the files under ``out_dir`` (the run's staging folder): each trajectory
+    with its ground truth beside it (the numbers are computed on those), the marginal
+    covariances, metrics.json, config.yaml."""
     from hybrid.configio import to_yaml
 
     T_b_r = seq.calib.T_applanix_radar
     estimates = {"open_loop": est.open_loop, **{name: run.trajectory for name, run in est.runs.items()}}
     traj_dir = out_dir / "trajectories"
-    clear_outputs(out_dir, RUN_OUTPUTS)  # an earlier run's files must not stand beside these
-    for folder in (out_dir, traj_dir, out_dir / "plots"):  # temp files of a killed earlier run
-        remove_stale_temps(folder)
     files: list[Path] = []
     for name, traj in estimates.items():
         stats = _stats(name, est, cfg, gt, metrics["frames"], T_b_r)
