@@ -27,3 +27,14 @@ def test_shipped_checkpoint_loads_and_is_the_prior_model():
     _, plain, _ = load_model(DEFAULT_CHECKPOINT, overrides=("graph.learned_cov_scale=2",))
     assert plain.graph.learned_cov_scale == 2.0
     assert not any(torch.isnan(p).any() for p in model.parameters())
+
+
+def test_shipped_checkpoint_carries_its_validation_calibration():
+    """The covariance calibration and the correlated-error graph of docs/RESULTS.md ("Fusion"),
+    fitted on the validation split: lateral sigma x2.9, forward x1.08, the error states."""
+    _, cfg, _ = load_model(DEFAULT_CHECKPOINT)
+    scale = cfg.model.covariance_sigma_scale
+    assert 1.0 < scale[0] < 1.2 and 2.5 < scale[1] < 3.2 and scale[3:] == (1.0, 1.0, 1.0)
+    assert cfg.model.rotation_from_gyro  # so the graph takes its translation only
+    assert cfg.graph.learned_error_correlation == 0.6 and cfg.graph.learned_error_time_constant_s == 2.0
+    assert cfg.graph.batch_init_lag_s == 10.0
