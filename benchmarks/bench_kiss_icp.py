@@ -6,7 +6,8 @@ estimation frame, and the script prints
 
 * the open-loop KITTI errors (``t_err`` %, ``r_err`` deg/100 m, averaged over the 100-800 m
   segments the drive holds) and ATE [m], computed exactly as ``hybrid evaluate``'s open-loop row;
-* radar frames per second on one process, PNG decoding and point extraction included.
+* radar frames per second on one process, PNG decoding and point extraction included (through the engine, as ``hybrid evaluate``
+  runs them: the IMU messages are pushed too).
 
 With ``--no-deskew-row`` a third row runs KISS-ICP without the per-azimuth deskew.
 
@@ -23,37 +24,40 @@ import time
 import warnings
 from pathlib import Path
 
-from hybrid.baselines import kiss_icp
+import numpy as np
+
+from hybrid.baselines.kiss_icp import KissIcpConfig
 from hybrid.config import load_config
 from hybrid.data.sequence import BoreasSequence
-from hybrid.pipeline.evaluate import ICP_SIGMAS, _icp_relative_poses, _kiss_relative_poses
+from hybrid.engine.replay import replay_sequence
+from hybrid.engine.smoothing import pose_frame_extrinsic
 from hybrid.engine.sources import RelativePoses
-from hybrid.metrics import evaluate_trajectory
 from hybrid.evaluation import truth_and_open_loop
+from hybrid.front_ends.kiss_icp import KissIcpFrontEnd
+from hybrid.front_ends.radar_icp import RadarIcpFrontEnd
+from hybrid.metrics import evaluate_trajectory
 
-BASELINES = {"kiss-icp": _kiss_relative_poses, "radar-icp": _icp_relative_poses}
+# the front ends of hybrid evaluate's baseline:kiss-icp / baseline:radar-icp
+BASELINES = {"kiss-icp": lambda T_b_r, T_b_p: KissIcpFrontEnd(T_b_r, T_b_p),
+             "radar-icp": lambda T_b_r, T_b_p: RadarIcpFrontEnd(T_b_r, T_b_p)}
+NO_DESKEW = {"kiss-icp (no deskew)": lambda T_b_r, T_b_p: KissIcpFrontEnd(
+    T_b_r, T_b_p, KissIcpConfig(deskew=False))}
 
 
-def _kiss_without_deskew(seq: BoreasSequence, cfg) -> RelativePoses:
-    import numpy as np
-
-    from hybrid.data.frames import build_frames
-    from hybrid.geometry import pose_to_vec
-
-    frames = build_frames(seq, cfg.data)
-    T = kiss_icp.relative_poses(frames, seq.load_radar, kiss_icp.KissIcpConfig(deskew=False))
-    return RelativePoses(frames=frames, pose=np.array([pose_to_vec(t) for t in T]).reshape(-1, 6),
-                         cov=np.tile(np.diag(ICP_SIGMAS**2), (len(frames), 1, 1)), masks={})
+def _relative_poses(seq: BoreasSequence, cfg, make) -> RelativePoses:
+    """The front end's relative poses through the engine, as hybrid evaluate runs it."""
+    front_end = make(seq.calib.T_applanix_radar, pose_frame_extrinsic(seq.calib, cfg.data))
+    return replay_sequence(seq, None, cfg, np.eye(4), front_end=front_end).rel
 
 
 def bench_sequence(path: Path, no_deskew_row: bool = False) -> list[dict]:
     cfg = load_config(None)
     seq = BoreasSequence(path, cfg.data)
     rows = []
-    runs = dict(BASELINES, **({"kiss-icp (no deskew)": _kiss_without_deskew} if no_deskew_row else {}))
-    for name, fn in runs.items():
+    runs = dict(BASELINES, **(NO_DESKEW if no_deskew_row else {}))
+    for name, make in runs.items():
         t = time.perf_counter()
-        rel = fn(seq, cfg)
+        rel = _relative_poses(seq, cfg, make)
         wall_s = time.perf_counter() - t
         gt, open_loop = truth_and_open_loop(seq, rel)
         m = evaluate_trajectory("open_loop", open_loop, seq.root, seq.calib.T_applanix_radar,

@@ -182,6 +182,7 @@ def cmd_run_sequence(args: argparse.Namespace) -> int:
     summary = run_sequence(
         sequence=sequence,
         checkpoint=args.checkpoint,
+        front_end=args.front_end,
         out_dir=args.out,
         mode=args.mode,
         use_gnss=args.gnss,
@@ -351,8 +352,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--odometry-bag", type=Path, default=None, metavar="BAG",
                    help="also write the smoothed poses as nav_msgs/Odometry (covariance in ROS "
                         "order x y z rx ry rz) to BAG (.bag: ROS 1, else a ROS 2 folder)")
+    p.add_argument("--front-end", dest="front_end", default=None, metavar="NAME|CKPT",
+                   help="what turns each radar frame into a relative pose: radar-icp, kiss-icp "
+                        "('kiss' extra), correlation, or a RaCI-Net checkpoint (default: the "
+                        "shipped checkpoint)")
     p.add_argument("--checkpoint", type=Path, default=None,
-                   help="model checkpoint (default: the shipped checkpoint)")
+                   help="a RaCI-Net checkpoint (the same as --front-end CKPT)")
     p.add_argument("--out", type=Path, default=Path("out/run-sequence"), help="output folder")
     p.add_argument("--mode", choices=("batch", "incremental"), default="batch",
                    help="batch Levenberg-Marquardt or incremental ISAM2 smoothing")

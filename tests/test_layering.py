@@ -3,6 +3,8 @@ included) keeps the layering of docs/ARCHITECTURE.md:
 
 * ``network/`` and ``graphs/`` import nothing of ``hybrid``;
 * ``hybrid.engine`` imports nothing of ``hybrid.pipeline``, ``hybrid.train`` or ``hybrid.cli``;
+* the plug-ins (``hybrid.front_ends``, ``hybrid.sources``) import nothing of them either, and
+  the engine imports no front end by name (the commands choose one);
 * no import cycle between the parts of ``hybrid`` (its subpackages and top-level modules);
 * no module imports a ``_private`` name of another module.
 
@@ -125,6 +127,13 @@ def test_network_and_graphs_import_nothing_of_hybrid():
 def test_the_engine_imports_no_command_training_or_cli():
     assert any(m.startswith("hybrid.engine.") for m in MODULES), "no hybrid/engine/ package"
     assert not _violations(("hybrid.engine",), ("hybrid.pipeline", "hybrid.train", "hybrid.cli"))
+
+
+def test_front_ends_and_sources_import_no_command_training_or_cli():
+    assert any(m.startswith("hybrid.front_ends.") for m in MODULES), "no hybrid/front_ends/ package"
+    assert not _violations(("hybrid.front_ends", "hybrid.sources"),
+                           ("hybrid.pipeline", "hybrid.train", "hybrid.cli"))
+    assert not _violations(("hybrid.engine",), ("hybrid.front_ends",))
 
 
 def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:

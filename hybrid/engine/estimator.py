@@ -57,12 +57,12 @@ from hybrid.constants import (GRAVITY_MPS2, MAX_ABS_POSITION_M, MAX_GNSS_SIGMA_M
 from hybrid.data.calib import Calibration
 from hybrid.data.camera import resize_camera
 from hybrid.data.config import DataConfig
-from hybrid.data.radar import RadarScan, polar_to_cartesian
+from hybrid.data.radar import RadarScan
 from hybrid.engine.assembly import FrameAssembler, Interval, has_imu_gap, imu_samples
 from hybrid.engine.estimate import PoseEstimate
+from hybrid.engine.front_end import FrontEnd, FrontEndOutput, RecordedFrontEnd
 from hybrid.engine.graph_step import GraphStep, StateInput
-from hybrid.engine.messages import (check_camera, check_cartesian_radar, check_pose, check_stamp,
-                                    check_vector)
+from hybrid.engine.messages import check_camera, check_pose, check_stamp, check_vector
 from hybrid.engine.network_step import NetworkOutput, NetworkStep
 from hybrid.engine.smoothing import pose_frame_extrinsic
 from hybrid.errors import ConfigError, DataError, GraphError, HybridError
@@ -117,7 +117,10 @@ class Estimator:
         options: :class:`EstimatorOptions`.
         overrides: ``--set`` style overrides applied on the checkpoint's config.
         network_outputs: outputs of an earlier pass over the same messages, by frame
-            ``(t0_us, t1_us)`` (:class:`~hybrid.engine.network_step.NetworkStep`).
+            ``(t0_us, t1_us)`` (:class:`~hybrid.engine.front_end.RecordedFrontEnd`).
+        front_end: what turns each radar frame into a relative pose
+            (:class:`~hybrid.engine.front_end.FrontEnd`; ``hybrid.front_ends`` by name); default:
+            the network's step (``model``). ``config`` then gives the data and graph settings.
     Raises:
         CheckpointError: unreadable checkpoint; ConfigError/GraphError: bad options.
     """
@@ -126,15 +129,17 @@ class Estimator:
                  T_w_b0: Optional[np.ndarray] = None, *, model: Optional[torch.nn.Module] = None,
                  config: Any = None, device: torch.device | str = "cpu",
                  options: Optional[EstimatorOptions] = None, overrides: tuple[str, ...] = (),
-                 network_outputs: Optional[dict[tuple[int, int], NetworkOutput]] = None) -> None:
+                 network_outputs: Optional[dict[tuple[int, int], FrontEndOutput]] = None,
+                 front_end: Optional[FrontEnd] = None) -> None:
         self.device = torch.device(device)
         if checkpoint is not None:
             from hybrid.checkpoint import load_model
 
             model, config, _ = load_model(checkpoint, self.device, overrides)
-        elif model is None or config is None:
-            raise ConfigError("Estimator: give a checkpoint path, or both model= and config=")
-        self.model = model.to(self.device).eval()
+        elif config is None or (model is None and front_end is None):
+            raise ConfigError("Estimator: give a checkpoint path, or config= with model= or "
+                              "front_end=")
+        self.model = model.to(self.device).eval() if model is not None else None
         self.config = config
         self.data_cfg: DataConfig = config.data
         self.options = options if options is not None else EstimatorOptions()
@@ -147,9 +152,13 @@ class Estimator:
         self.graph_cfg: GraphConfig = dataclasses.replace(config.graph, **changes)
         self.gravity_mps2 = GRAVITY_MPS2 if self.options.imu_gravity_included else 0.0
         self.T_w_b0 = check_pose(np.eye(4) if T_w_b0 is None else T_w_b0)
-        self._network = NetworkStep(self.model, self.data_cfg, self._T_b_pose, self.device,
-                                    self.options.cache_encodings, network_outputs)
-        self._uses_camera = self._network.uses_camera
+        if front_end is None:  # the default front end: the network's step
+            front_end = NetworkStep(self.model, self.data_cfg, self._T_b_pose, self.device,
+                                    self.options.cache_encodings, network_measures(config.model))
+        if network_outputs is not None:
+            front_end = RecordedFrontEnd(front_end, network_outputs)
+        self.front_end: FrontEnd = front_end
+        self._uses_camera = front_end.uses_camera
         self._graph = GraphStep(self.graph_cfg, self.gravity_mps2, self.T_b_r,
                                 self.options.initial_vel_w, self.options.timing_history)
         self.timings = self._graph.timings
@@ -162,7 +171,7 @@ class Estimator:
                                       self.options.imu_gravity_included,
                                       self.options.camera_latency_s, self.options.max_pending_s)
         self._graph.clear()
-        self._network.reset()
+        self.front_end.reset()
         self._camera_out = False
         self._imu_gap_out = False
 
@@ -234,22 +243,17 @@ class Estimator:
         return self._process()
 
     def push_radar(self, t_us: int, scan: RadarScan | np.ndarray) -> list[PoseEstimate]:
-        """One radar scan: a polar :class:`RadarScan` (converted with ``polar_to_cartesian`` at the
-        config's size) or an already cartesian ``(P, P)`` float image in [0, 1].
+        """One radar scan: a polar :class:`RadarScan` or an already cartesian ``(P, P)`` float
+        image in [0, 1], kept as the front end reads it (``FrontEnd.prepare_radar``: the
+        network's cartesian image at the config's size; a scan matcher's polar scan).
 
         Raises:
             SyncError: stamp not after the previous scan's. DataError: wrong shape/dtype, NaN.
         """
         t = check_stamp("radar", t_us)
-        px, res = self.data_cfg.radar_cart_px, self.data_cfg.radar_cart_res_m
-        if isinstance(scan, RadarScan):
-            self._frames.check_order("radar", t)
-            img = polar_to_cartesian(scan, px, res)
-        else:
-            img = check_cartesian_radar(t, scan, px)
-            self._frames.check_order("radar", t)
-            img = img.astype(np.float32, copy=False)
-        self._frames.add_radar(t, img)
+        prepared = self.front_end.prepare_radar(t, scan)  # what the front end reads of it
+        self._frames.check_order("radar", t)
+        self._frames.add_radar(t, prepared)
         return self._process()
 
     def push_camera(self, t_us: int, rgb: np.ndarray) -> list[PoseEstimate]:
@@ -322,7 +326,7 @@ class Estimator:
         """A radar gap: the interval propagated with the IMU only (or, with an IMU gap too, a
         graph restart); the network's temporal state is reset."""
         imu = self._frames.imu_data()
-        self._network.forget_state()
+        self.front_end.forget_state()
         if not self._graph.started:
             log.warning("radar gap [%d, %d] us (%.3f s > max_gap_radar_s %.3f s) before the "
                         "first frame: skipped", iv.t0_us, iv.t1_us,
@@ -347,17 +351,17 @@ class Estimator:
         if imu.t_us[0] > iv.t0_us:
             log.warning("radar frame [%d, %d] us starts before the first IMU sample (t=%d us): "
                         "dropped", iv.t0_us, iv.t1_us, int(imu.t_us[0]))
-            self._network.forget_state()
+            self.front_end.forget_state()
             return []
         cameras = ((self._frames.choose_camera(iv.t0_us), self._frames.choose_camera(iv.t1_us))
                    if self._uses_camera else (None, None))
         t_start = time.perf_counter()
-        output = self._network.run(iv, imu, cameras)
+        output = self.front_end.run(iv, imu, cameras)
         net_s = time.perf_counter() - t_start
         pose, cov, cam_ok, _ = output
         self._warn_camera(cam_ok, iv.t0_us, iv.t1_us)
         meas = network_to_measurement(pose, cov, self._T_b_pose, iv.t0_us, iv.t1_us,
-                                      **network_measures(self.config.model))
+                                      **self.front_end.measures)
         samples = imu_samples(imu, iv.t0_us, iv.t1_us)
         imu_gap = has_imu_gap(samples, iv.t0_us, iv.t1_us, self.graph_cfg.imu_max_gap_s)
         self._warn_imu_gap(imu_gap, iv.t0_us, iv.t1_us)

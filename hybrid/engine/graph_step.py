@@ -23,7 +23,7 @@ from graphs.types import GnssFix, ImuSamples, RelativePoseMeasurement, SmootherR
 from hybrid.bridge import adjoint, tangent_cov_to_network
 from hybrid.constants import US_PER_S
 from hybrid.engine.estimate import PoseEstimate
-from hybrid.engine.network_step import NetworkOutput
+from hybrid.engine.front_end import FrontEndOutput as NetworkOutput
 from hybrid.engine.smoothing import initial_state
 from hybrid.errors import GraphError
 from hybrid.geometry import inverse, pose_to_vec

@@ -65,6 +65,27 @@ def check_cartesian_radar(t_us: int, scan: Any, px: int) -> np.ndarray:
     return img
 
 
+def cartesian_radar(t_us: int, scan: Any, px: int, res_m: float) -> np.ndarray:
+    """A pushed radar scan as the ``(px, px)`` float32 cartesian image at ``res_m`` m/px: a
+    polar ``RadarScan`` converted with ``polar_to_cartesian``, a cartesian image checked."""
+    from hybrid.data.radar import RadarScan, polar_to_cartesian
+
+    if isinstance(scan, RadarScan):
+        return polar_to_cartesian(scan, px, res_m)
+    return check_cartesian_radar(t_us, scan, px).astype(np.float32, copy=False)
+
+
+def check_polar_radar(t_us: int, scan: Any, front_end: str) -> Any:
+    """A pushed radar scan that must be a polar ``RadarScan`` (a scan matcher's input)."""
+    from hybrid.data.radar import RadarScan
+
+    if not isinstance(scan, RadarScan):
+        raise DataError(f"radar scan at t={t_us} us: the {front_end} front end reads polar "
+                        f"RadarScan messages, got {type(scan).__name__} "
+                        f"{getattr(scan, 'shape', '')}")
+    return scan
+
+
 def check_camera(t_us: int, rgb: Any) -> np.ndarray:
     """A camera image: ``(H, W, 3)`` uint8 RGB, not empty."""
     img = np.asarray(rgb)

@@ -8,7 +8,7 @@ from frame to frame and reset by the engine after a gap. The batched path
 """
 from __future__ import annotations
 
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 import torch
@@ -16,14 +16,17 @@ import torch
 from hybrid.data.config import DataConfig
 from hybrid.data.imu import ImuData, resample_imu
 from hybrid.engine.assembly import CameraChoice, Interval
+from hybrid.engine.front_end import FrontEndOutput
+from hybrid.engine.messages import cartesian_radar
 
 # One network step's output: relative pose (6,) and covariance (6, 6) in network order, whether
 # the camera pair was valid, the attention masks {name: (D,)}.
-NetworkOutput = tuple[np.ndarray, np.ndarray, bool, dict[str, np.ndarray]]
+NetworkOutput = FrontEndOutput
 
 
 class NetworkStep:
-    """Runs ``model`` one frame at a time.
+    """Runs ``model`` one frame at a time: the RaCI-Net front end
+    (:class:`hybrid.engine.front_end.FrontEnd`).
 
     Args:
         model: a RaciNet in eval mode, on ``device``.
@@ -31,19 +34,19 @@ class NetworkStep:
         T_b_pose: (4, 4) the pose frame seen from the body (``R_pose_body`` of the prior).
         device: torch device of the inputs.
         cache_encodings: carry the stream cache (see ``EstimatorOptions.cache_encodings``).
-        recorded: outputs of an earlier pass over the same messages, by frame ``(t0_us, t1_us)``:
-            the step depends on the messages alone (never on the graph), so a second graph over
-            the same drive reuses them instead of running the network again.
+        measures: what the network measures (:func:`hybrid.bridge.network_measures`).
+        name: what to call it (a checkpoint's stem).
     """
 
     def __init__(self, model: torch.nn.Module, data_cfg: DataConfig, T_b_pose: np.ndarray,
-                 device: torch.device, cache_encodings: bool,
-                 recorded: Optional[dict[tuple[int, int], NetworkOutput]] = None) -> None:
+                 device: torch.device, cache_encodings: bool, measures: dict[str, bool],
+                 name: str = "raci-net") -> None:
+        self.name = name
         self.model = model
         self.data_cfg = data_cfg
         self.device = device
         self.cache_encodings = cache_encodings
-        self.recorded = recorded
+        self.measures = dict(measures)
         self.uses_camera = bool(getattr(model.cfg, "use_camera", True))
         self._R_pose_body = np.ascontiguousarray(T_b_pose[:3, :3].T, dtype=np.float32)
         self.reset()
@@ -57,17 +60,15 @@ class NetworkStep:
         """Forget the temporal state only (the cache is keyed by its stamp and stays valid)."""
         self.state = None
 
+    def prepare_radar(self, t_us: int, scan: Any) -> np.ndarray:
+        """The scan as the network reads it: the ``(P, P)`` cartesian image of the config."""
+        return cartesian_radar(t_us, scan, self.data_cfg.radar_cart_px, self.data_cfg.radar_cart_res_m)
+
     def run(self, iv: Interval, imu: ImuData, cameras: tuple[Optional[CameraChoice], ...]
             ) -> NetworkOutput:
         """Relative pose (6,), covariance (6, 6) (network order), whether the camera pair was
         valid, and the attention masks ``{name: (D,)}`` of frame ``iv``; ``cameras``: the
         choices of its two stamps (ignored without camera)."""
-        if self.recorded is not None:
-            try:
-                return self.recorded[(iv.t0_us, iv.t1_us)]
-            except KeyError:  # the recorded pass assembled other frames: a bug, not user input
-                raise RuntimeError(f"Estimator: no recorded network output for the frame "
-                                   f"[{iv.t0_us}, {iv.t1_us}] us") from None
         cam_valid, camera = self._camera_input(cameras)
         dev = self.device
         imu_res = resample_imu(imu, iv.t0_us, iv.t1_us, self.data_cfg.imu_samples).astype(np.float32)

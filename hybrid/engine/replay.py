@@ -26,16 +26,20 @@ import torch
 
 from graphs.config import GraphConfig
 from graphs.types import GnssFix, RelativePoseMeasurement, SmootherResult
-from hybrid.bridge import network_measures, network_to_measurement
+from hybrid.bridge import network_to_measurement
 from hybrid.data.frames import build_frames
 from hybrid.data.sequence import BoreasSequence
 from hybrid.engine.estimator import Estimator, EstimatorOptions, PoseEstimate
+from hybrid.engine.front_end import FrontEnd
 from hybrid.engine.inference import compose_open_loop
 from hybrid.engine.initial_pose import gnss_start_graph, initial_pose
 from hybrid.engine.smoothing import (GnssOptions, gnss_fixes, imu_samples, pose_frame_extrinsic,
                                      sequence_graph_config, smooth_measurements)
 from hybrid.engine.sources import RelativePoses
+from hybrid.engine.stream import run_messages
 from hybrid.errors import ConfigError, DataError
+from hybrid.progress import Progress
+from hybrid.sources.boreas import BoreasSource
 from hybrid.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -83,67 +87,23 @@ class Replay:
                                 for f in ("t_us", "T_w_b", "vel_w", "bias", "cov_rot_trans")))
 
 
-def _messages(seq: BoreasSequence, use_camera: bool, fixes: list[GnssFix]
-              ) -> list[tuple[int, int, int]]:
-    """(t_us, kind, index) of every message in time order; kinds 0 IMU, 1 GNSS, 2 radar, 3 camera."""
-    parts = [np.stack([seq.imu_body().t_us, np.zeros(len(seq.imu_body()), np.int64),
-                       np.arange(len(seq.imu_body()))], axis=1)]
-    if fixes:
-        parts.append(np.array([[f.t_us, 1, k] for k, f in enumerate(fixes)], np.int64))
-    r = seq.radar_stamps_us
-    parts.append(np.stack([r, np.full(len(r), 2), np.arange(len(r))], axis=1))
-    if use_camera:
-        c = seq.camera_stamps_us
-        parts.append(np.stack([c, np.full(len(c), 3), np.arange(len(c))], axis=1))
-    msgs = np.concatenate(parts).astype(np.int64)
-    order = np.lexsort((msgs[:, 2], msgs[:, 1], msgs[:, 0]))
-    return [tuple(int(v) for v in m) for m in msgs[order]]
-
-
-def _push_all(est: Estimator, seq: BoreasSequence, msgs, imu, gnss_fixes: list[GnssFix], bar
-              ) -> list[PoseEstimate]:
-    """Push the messages ``(t_us, kind, index)`` in order; returns every estimate."""
-    out: list[PoseEstimate] = []
-    for t_us, kind, k in msgs:
-        if kind == 0:
-            got = est.push_imu(t_us, imu.omega[k], imu.acc[k])
-        elif kind == 1:
-            f = gnss_fixes[k]
-            got = est.push_gnss(t_us, f.pos_enu, f.sigma_m)
-        elif kind == 2:
-            try:
-                scan = seq.load_radar(k)
-            except DataError as err:  # an unreadable scan is a dropped scan
-                log.warning("%s: radar scan %d unusable, skipped: %s", seq.name, k, err)
-                continue
-            got = est.push_radar(t_us, scan)
-        else:
-            try:
-                rgb = seq.load_camera(k)
-            except DataError as err:
-                log.warning("%s: camera image %d unusable, skipped: %s", seq.name, k, err)
-                continue
-            got = est.push_camera(t_us, rgb)
-        out += got
-        if bar is not None:
-            bar.update(sum(e.used_radar for e in got))
-    return out + est.flush()
-
-
 def replay_sequence(seq: BoreasSequence, model, cfg, T_w_b0: np.ndarray,
                     gnss_fixes: list[GnssFix] = (), graph_cfg: GraphConfig | None = None,
                     device="cpu", progress: bool = False,
-                    network_outputs: RelativePoses | None = None) -> Replay:
-    """Push every message of ``seq`` into an :class:`Estimator` running ``model``.
+                    network_outputs: RelativePoses | None = None,
+                    front_end: FrontEnd | None = None) -> Replay:
+    """Push every message of ``seq`` (:class:`hybrid.sources.boreas.BoreasSource`) into an
+    :class:`Estimator` running ``front_end`` (default: the network ``model``'s step).
 
     Args:
         seq: the recording (ground truth not needed).
-        model, cfg: the network and its :class:`hybrid.config.Config`.
+        model, cfg: the network (None with ``front_end``) and the :class:`hybrid.config.Config`.
         T_w_b0: (4, 4) body pose of the first state.
         gnss_fixes: fixes to attach (empty: no GNSS).
         graph_cfg: graph settings (default ``cfg.graph``; the solver is always ISAM2 here).
-        network_outputs: the relative poses of an earlier replay of ``seq`` with the same model:
-            reused instead of running the network again (only the graph differs).
+        network_outputs: the relative poses of an earlier replay of ``seq`` with the same front
+            end: reused instead of running it again (only the graph differs).
+        front_end: a :class:`hybrid.engine.front_end.FrontEnd` (``hybrid.front_ends``).
     Raises:
         DataError: no frame could be estimated; GraphError: the graph failed.
     """
@@ -159,23 +119,17 @@ def replay_sequence(seq: BoreasSequence, model, cfg, T_w_b0: np.ndarray,
                                          {k: m[i] for k, m in r.masks.items()})
                     for i, f in enumerate(r.frames)}
     est = Estimator(None, seq.calib, T_w_b0, model=model, config=cfg, device=device, options=opts,
-                    network_outputs=recorded)
-    uses_camera = bool(getattr(model.cfg, "use_camera", True))
-    msgs = _messages(seq, uses_camera, list(gnss_fixes))
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=max(len(seq.radar_stamps_us) - 1, 0), desc=f"engine {seq.name}", unit="frame")
+                    network_outputs=recorded, front_end=front_end)
+    source = BoreasSource(seq, list(gnss_fixes), camera=est.front_end.uses_camera)
     threads = torch.get_num_threads()
     if torch.device(device).type == "cpu":
         torch.set_num_threads(REPLAY_CPU_THREADS)
     try:
-        out = _push_all(est, seq, msgs, imu, list(gnss_fixes), bar)
+        with Progress(max(len(seq.radar_stamps_us) - 1, 0), f"engine {seq.name}",
+                      progress) as bar:
+            out = run_messages(est, source, lambda got: bar.advance(sum(e.used_radar for e in got)))
     finally:
         torch.set_num_threads(threads)
-    if bar is not None:
-        bar.close()
     net = [e for e in out if e.used_radar]
     if not net:
         raise DataError(f"{seq.root}: no estimation frame (need >= 2 radar scans with IMU)")
@@ -195,7 +149,7 @@ def replay_sequence(seq: BoreasSequence, model, cfg, T_w_b0: np.ndarray,
     T_b_pose = pose_frame_extrinsic(seq.calib, cfg.data)
     pose = np.stack([e.rel_pose_radar for e in net])
     cov = np.stack([e.rel_cov_t_rpy_radar for e in net])
-    measures = network_measures(cfg.model)
+    measures = est.front_end.measures
     meas = [network_to_measurement(p, c, T_b_pose, f.t0_us, f.t1_us, **measures)
             for p, c, f in zip(pose, cov, frames)]
     flags = np.array([[e.used_camera, True] for e in net], dtype=np.float32)
@@ -239,9 +193,10 @@ class SequenceEstimate:
 
 def estimate_sequence(seq: BoreasSequence, model, cfg, mode: str = "batch", use_gnss: bool = False,
                       initial: str | None = None, device="cpu", progress: bool = False,
-                      gnss_options=None) -> SequenceEstimate:
+                      gnss_options=None, front_end: FrontEnd | None = None) -> SequenceEstimate:
     """Replay ``seq`` through the engine and smooth it (``mode`` batch: LM over the replay's
     measurements; incremental: the engine's own ISAM2), without and (``use_gnss``) with GNSS.
+    ``front_end``: as :func:`replay_sequence` (default: the network ``model``'s step).
 
     The first pose is ``initial`` (:func:`hybrid.engine.initial_pose.initial_pose`; default identity, and the first GNSS
     fix with its track heading for the GNSS run, whose world is ENU).
@@ -260,7 +215,7 @@ def estimate_sequence(seq: BoreasSequence, model, cfg, mode: str = "batch", use_
         else:
             fixes = gnss_fixes(seq, gnss_options)
     replay = replay_sequence(seq, model, cfg, initial_pose(initial), graph_cfg=graph,
-                             device=device, progress=progress)
+                             device=device, progress=progress, front_end=front_end)
     runs: dict[str, RunEstimate] = {}
     plans = [("smoothed", replay.T_w_b0, [], graph)]
     if fixes:
@@ -275,7 +230,8 @@ def estimate_sequence(seq: BoreasSequence, model, cfg, mode: str = "batch", use_
             res, secs = replay.smoothed(), replay.graph_seconds
         else:
             gr = replay_sequence(seq, model, cfg, T_w_b0, gnss_fixes=fx, graph_cfg=g,
-                                 device=device, progress=progress, network_outputs=replay.rel)
+                                 device=device, progress=progress, network_outputs=replay.rel,
+                                 front_end=front_end)
             res, secs = gr.smoothed(), gr.graph_seconds
         traj = Trajectory(t_us=res.t_us, T_world_sensor=res.T_w_b @ T_b_r)
         runs[name] = RunEstimate(res, traj, T_w_b0, fx, secs)

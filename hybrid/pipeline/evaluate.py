@@ -1,10 +1,12 @@
 """``hybrid evaluate``: the paper's tables over many sequences, models and trajectories.
 
 Models are checkpoints (RaCI-Net variants: two-stage, soft fusion, ablations) or classical
-baselines: ``baseline:radar-icp`` (strongest returns + point-to-point ICP, no learning, with
-fixed covariances; through the same open-loop / smoothed / smoothed+GNSS path),
-``baseline:kiss-icp`` (KISS-ICP on the strongest returns with per-azimuth deskew, the same fixed
-covariances; needs the ``kiss`` extra, :mod:`hybrid.baselines.kiss_icp`),
+front ends (``hybrid.front_ends``), each run through the engine as ``run-sequence`` runs it,
+then the same open-loop / smoothed / smoothed+GNSS path: ``baseline:radar-icp`` (strongest
+returns + point-to-point ICP, no learning, with fixed covariances), ``baseline:kiss-icp``
+(KISS-ICP on the strongest returns with per-azimuth deskew, fixed covariances; needs the
+``kiss`` extra), ``baseline:correlation`` (the gyro's rotation and the scans' correlation
+shift, no network); and two references:
 ``baseline:mean-motion`` (the training split's mean relative pose for every frame, with the
 training spread as its covariance: what a network that learned nothing from its sensors would
 output; needs ``DATA/train``) and ``baseline:imu`` (IMU-only dead reckoning from the true initial
@@ -31,8 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from hybrid.bridge import network_measures
-from hybrid.checkpoint import effective_config, load_model
+from hybrid.checkpoint import effective_config
 from hybrid.config import Config, config_to_dict
 from hybrid.configio import to_yaml
 from hybrid.consistency import (fit_correlated_errors, frame_error_autocorrelation, pose_consistency,
@@ -47,6 +48,7 @@ from hybrid.engine.sources import (RelativePoses, load_relative_poses, save_rela
                                    source_id)
 from hybrid.errors import DataError
 from hybrid.evaluation import ground_truth_trajectory, smooth, truth_and_open_loop
+from hybrid.front_ends import REGISTRY, resolve_front_end
 from hybrid.geometry import inverse
 from hybrid.metrics import evaluate_trajectory
 from hybrid.outdir import check_output_dir, clear_outputs, write_output_text
@@ -56,42 +58,8 @@ log = logging.getLogger(__name__)
 
 TRAJECTORIES = ("open_loop", "smoothed", "smoothed_gnss")
 BASELINE_PREFIX = "baseline:"
-BASELINES = ("radar-icp", "kiss-icp", "mean-motion", "imu")
-# Fixed 1-sigma of the ICP baselines' relative poses (radar-icp, kiss-icp) [t(3) m, r(3) rad]:
-# the tolerance its tests state for clear weather (0.3 m, 0.5 deg), z/roll/pitch unobserved.
-ICP_SIGMAS = np.array([0.3, 0.3, 0.5, np.radians(1.0), np.radians(1.0), np.radians(0.5)])
-
-
-def _icp_relative_poses(seq: BoreasSequence, cfg: Config) -> RelativePoses:
-    from hybrid.baselines.radar_icp import register_scans
-    from hybrid.data.frames import build_frames
-    from hybrid.data.radar import decode_radar_png
-    from hybrid.geometry import pose_to_vec
-
-    frames = build_frames(seq, cfg.data)
-    poses, prev_T = [], None
-    for f in frames:
-        s0 = decode_radar_png(f.radar_path0, seq.range_res_m, seq.radar_bins)
-        s1 = decode_radar_png(f.radar_path1, seq.range_res_m, seq.radar_bins)
-        T = register_scans(s0, s1, T_init=prev_T)
-        poses.append(pose_to_vec(T))
-        prev_T = T
-    cov = np.broadcast_to(np.diag(ICP_SIGMAS**2), (len(frames), 6, 6)).copy()
-    return RelativePoses(frames=frames, pose=np.stack(poses), cov=cov, masks={})
-
-
-def _kiss_relative_poses(seq: BoreasSequence, cfg: Config) -> RelativePoses:
-    from hybrid.baselines import kiss_icp
-    from hybrid.data.frames import build_frames
-    from hybrid.geometry import pose_to_vec
-
-    frames = build_frames(seq, cfg.data)
-    T = kiss_icp.relative_poses(frames, seq.load_radar)
-    cov = np.broadcast_to(np.diag(ICP_SIGMAS**2), (len(frames), 6, 6)).copy()
-    return RelativePoses(frames=frames, pose=np.array([pose_to_vec(t) for t in T]).reshape(-1, 6),
-                         cov=cov, masks={})
-
-
+# front ends by name (hybrid.front_ends.REGISTRY), and two references that are no front end
+BASELINES = (*REGISTRY, "mean-motion", "imu")
 def mean_motion(train_dir: Path, cfg: Config) -> tuple[np.ndarray, np.ndarray]:
     """Mean and population std ``(6,)`` of the relative poses (network order) of every frame of
     the sequences in ``train_dir``."""
@@ -125,37 +93,40 @@ def shared_graph(models: list["_Model"]):
 
 
 class _Model:
-    """A model to evaluate: a checkpoint, or a named classical baseline."""
+    """A model to evaluate: a front end (a checkpoint, or a classical one by name, e.g.
+    ``baseline:radar-icp``: :func:`hybrid.front_ends.resolve_front_end`), run through the
+    engine as run-sequence runs it, or one of the references ``baseline:mean-motion`` /
+    ``baseline:imu``."""
 
     def __init__(self, spec: str, overrides: tuple[str, ...], config_path, device,
                  train_dir: Path | None = None) -> None:
         self.spec = spec
+        self.choice = None
         if spec.startswith(BASELINE_PREFIX):
             kind = spec[len(BASELINE_PREFIX):]
             if kind not in BASELINES:
                 raise DataError(f"unknown baseline {spec!r}; known: "
                                 + ", ".join(BASELINE_PREFIX + b for b in BASELINES))
             self.name, self.model = kind, None
-            self.cfg = effective_config(None, config_path, overrides)
-            if kind == "kiss-icp":
-                from hybrid.baselines.kiss_icp import require_kiss_icp
-
-                require_kiss_icp()
+            if kind in REGISTRY:
+                self.choice = resolve_front_end(kind, device, overrides, config_path)
+                self.cfg = self.choice.cfg
+            else:
+                self.cfg = effective_config(None, config_path, overrides)
             if kind == "mean-motion":
                 if train_dir is None:
                     raise DataError("baseline:mean-motion needs the training split (train_dir)")
                 self.motion = mean_motion(train_dir, self.cfg)
         else:
-            path = Path(spec)
-            self.model, self.cfg, _ = load_model(path, device, overrides, config_path)
-            self.name = path.parent.name if path.stem in ("best", "last") else path.stem
+            self.choice = resolve_front_end(Path(spec), device, overrides, config_path)
+            self.model, self.cfg, self.name = self.choice.model, self.choice.cfg, self.choice.name
         self.device = device
         self._source: str | None = None
 
     @property
     def cacheable(self) -> bool:
-        """Whether the relative poses are worth caching (the network and ICP; not the others)."""
-        return self.model is not None or self.name in ("radar-icp", "kiss-icp")
+        """Whether the relative poses are worth caching (the front ends; not the references)."""
+        return self.choice is not None
 
     def source(self) -> str:
         """Cache key: the network's weights and the settings that shape its input/output."""
@@ -189,13 +160,10 @@ class _Model:
         return rel
 
     def measured(self) -> dict[str, bool]:
-        """What this front end measures (:class:`RelativePoses` ``rotation_measured``, ``planar``):
-        a network whose rotation is the gyro's measures the translation only, and without the
-        camera it sees the radar's plane; the scan matchers measure a planar pose."""
-        if self.model is not None:
-            return network_measures(self.cfg.model)
-        if self.name in ("radar-icp", "kiss-icp"):
-            return {"rotation_measured": True, "planar": True}
+        """What the relative poses measure (:class:`RelativePoses` ``rotation_measured``,
+        ``planar``): the front end's own statement; the mean motion is a full 6-DoF guess."""
+        if self.choice is not None:
+            return dict(self.choice.measures)
         return {"rotation_measured": True, "planar": False}
 
     def relative_poses(self, seq: BoreasSequence) -> RelativePoses:
@@ -206,13 +174,10 @@ class _Model:
             mean, std = self.motion
             cov = np.broadcast_to(np.diag(np.maximum(std, 1e-6) ** 2), (len(frames), 6, 6)).copy()
             return RelativePoses(frames=frames, pose=np.tile(mean, (len(frames), 1)), cov=cov, masks={})
-        if self.model is None and self.name == "kiss-icp":
-            return _kiss_relative_poses(seq, self.cfg)
-        if self.model is None:
-            return _icp_relative_poses(seq, self.cfg)
         # The engine (as run-sequence replays a drive); its ISAM2 trajectory is what
         # smooth(mode="incremental") recomputes from these measurements.
-        return replay_sequence(seq, self.model, self.cfg, np.eye(4), device=self.device).rel
+        return replay_sequence(seq, self.model, self.cfg, np.eye(4), device=self.device,
+                               front_end=self.choice.make(seq.calib)).rel
 
 
 def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str = "batch",

@@ -77,9 +77,10 @@ def plot_segment_errors(path: Path, metrics: Mapping[str, Mapping]) -> Path:
 
 
 def plot_masks(path: Path, masks: Mapping[str, np.ndarray], t_s: np.ndarray,
-               flags: np.ndarray | None = None) -> Path:
+               flags: np.ndarray | None = None, no_masks: str = "the front end has none") -> Path:
     """Attention masks over the sequence: one heat map (feature x time) per mask, plus the
-    per-frame mean (like the paper's mask figure)."""
+    per-frame mean (like the paper's mask figure); without masks, the camera flags and the
+    ``no_masks`` note."""
     names = list(masks)
     fig, axes = plt.subplots(len(names) + 1, 1, figsize=(10, 2.0 * (len(names) + 1)),
                              sharex=True, squeeze=False)
@@ -98,10 +99,14 @@ def plot_masks(path: Path, masks: Mapping[str, np.ndarray], t_s: np.ndarray,
         if cam_bad.any():
             ax.fill_between(t_s, 0, 1, where=cam_bad, color="red", alpha=0.15,
                             label="camera missing")
+    if not names:  # a front end without masks (a scan matcher): the figure says so
+        ax.text(0.5, 0.5, f"no attention masks: {no_masks}", ha="center", va="center",
+                transform=ax.transAxes)
     ax.set_ylim(0, 1)
     ax.set_ylabel("mean mask")
     ax.set_xlabel("time [s]")
-    ax.legend(fontsize=7, ncol=3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, ncol=3)
     return _save(fig, path)
 
 

@@ -26,12 +26,11 @@ from typing import Any
 import numpy as np
 
 from hybrid import viewer
-from hybrid.checkpoint import load_model
 from hybrid.consistency import pose_consistency, relative_pose_consistency
 from hybrid.constants import US_PER_S
 from hybrid.data.sequence import BoreasSequence
 from hybrid.engine.inference import resolve_device
-from hybrid.errors import CheckpointError
+from hybrid.errors import CheckpointError, ConfigError
 from hybrid.evaluation import anchor_to_ground_truth, ground_truth_trajectory
 from hybrid.geometry import inverse
 from hybrid.metrics import evaluate_trajectory
@@ -103,32 +102,44 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
                  use_gnss: bool = False, overrides: tuple[str, ...] = (),
                  config_path: str | Path | None = None, device: str | None = None,
                  progress: bool = True, initial_pose: str | None = None,
-                 rerun_path: str | Path | None = None) -> RunSummary:
-    """Replay one sequence through the engine (network, bridge, graph); smooth; evaluate where
+                 rerun_path: str | Path | None = None,
+                 front_end: str | Path | None = None) -> RunSummary:
+    """Replay one sequence through the engine (front end, bridge, graph); smooth; evaluate where
     ground truth exists; write, plot (and, with ``rerun_path``, record for the Rerun viewer).
 
-    ``initial_pose``: the first body pose (:func:`hybrid.engine.initial_pose.initial_pose`:
-    ``identity`` by default, ``gnss``, or 12 numbers). Without ground truth the trajectories are
-    written in that frame and metrics.json says that no error can be computed.
+    ``front_end``: a name of :data:`hybrid.front_ends.REGISTRY` (``radar-icp``, ``kiss-icp``,
+    ``correlation``) or a checkpoint; ``checkpoint`` is the same (the older name); default: the
+    shipped checkpoint. ``initial_pose``: the first body pose
+    (:func:`hybrid.engine.initial_pose.initial_pose`: ``identity`` by default, ``gnss``, or 12
+    numbers). Without ground truth the trajectories are written in that frame and metrics.json
+    says that no error can be computed.
     """
     from hybrid.engine.replay import estimate_sequence
+    from hybrid.front_ends import resolve_front_end
 
     if rerun_path is not None:
         viewer.require_rerun()
     out_dir = check_output_dir(out_dir)  # nothing is created until there is something to write
-    if checkpoint is None:
-        checkpoint = DEFAULT_CHECKPOINT
-        if not checkpoint.is_file():
-            raise CheckpointError(f"the shipped checkpoint {checkpoint} is missing; pass "
-                                  "--checkpoint (train one with 'hybrid train')")
+    if front_end is not None and checkpoint is not None and str(front_end) != str(checkpoint):
+        raise ConfigError(f"--front-end {front_end} and --checkpoint {checkpoint}: give one "
+                          "(--checkpoint is the older name of --front-end)")
+    spec = front_end if front_end is not None else checkpoint
+    if spec is None:
+        spec = DEFAULT_CHECKPOINT
+        if not spec.is_file():
+            raise CheckpointError(f"the shipped checkpoint {spec} is missing; pass "
+                                  "--front-end (train one with 'hybrid train')")
     dev = resolve_device(device)
-    model, cfg, _ = load_model(checkpoint, dev, overrides, config_path)
+    choice = resolve_front_end(spec, dev, overrides, config_path)
+    cfg, model = choice.cfg, choice.model
     seq_path = Path(sequence) if sequence is not None else default_sequence(out_dir)
     seq = BoreasSequence(seq_path, cfg.data)
-    seq.validate()  # every table, the calibration and metadata, before the network runs
+    seq.validate()  # every table, the calibration and metadata, before the front end runs
 
-    with viewer.RadarMatchCapture(model) if rerun_path else contextlib.nullcontext() as capture:
-        est = estimate_sequence(seq, model, cfg, mode, use_gnss, initial_pose, dev, progress)
+    capture_on = rerun_path is not None and model is not None  # the network's matches
+    with viewer.RadarMatchCapture(model) if capture_on else contextlib.nullcontext() as capture:
+        est = estimate_sequence(seq, model, cfg, mode, use_gnss, initial_pose, dev, progress,
+                                front_end=choice.make(seq.calib))
     rp = est.replay
     rel = rp.rel
     n_frames = len(rel.frames)
@@ -144,7 +155,8 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
         est = anchor_to_ground_truth(est, gt.T_world_sensor[0] @ inverse(T_b_r))
 
     metrics: dict[str, Any] = {
-        "sequence": seq.name, "weather": seq.weather, "checkpoint": str(checkpoint),
+        "sequence": seq.name, "weather": seq.weather, "front_end": choice.name,
+        "checkpoint": str(choice.checkpoint) if choice.checkpoint is not None else None,
         "mode": mode, "frames": n_frames,
         "path_length_m": gt.path_length_m() if gt is not None else est.open_loop.path_length_m(),
         "network_ms_per_frame": 1e3 * rp.network_seconds / n_frames,
@@ -236,10 +248,11 @@ def _plot_run(plot_dir: Path, seq: BoreasSequence, est, gt, metrics: dict[str, A
             plot_dir / "segment_errors.png",
             {k: metrics[k] for k in ("open_loop", "smoothed", "smoothed_gnss") if k in metrics}))
     rel = est.replay.rel
-    if rel.masks:
+    if rel.frames:  # every front end gets the figure (the same files for every run)
         t0_us = np.array([f.t0_us for f in rel.frames])
         files.append(plots.plot_masks(plot_dir / "attention_masks.png", rel.masks,
-                                      (t0_us - t0_us[0]) / US_PER_S, rel.flags))
+                                      (t0_us - t0_us[0]) / US_PER_S, rel.flags,
+                                      no_masks=f"front end {metrics['front_end']}"))
     if gt is not None:
         base = est.runs["smoothed"]
         res = base.result

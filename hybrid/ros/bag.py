@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import shutil
 import tempfile
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -38,6 +37,7 @@ from hybrid.data.radar import RadarScan, encode_radar_png
 from hybrid.data.sequence import METADATA_FILE, BoreasSequence, radar_range_res_m
 from hybrid.errors import ConfigError, DataError
 from hybrid.extras import require_extra
+from hybrid.messages import CameraMessage, GnssMessage, ImuMessage, RadarMessage
 from hybrid.ros import messages as m
 from hybrid.ros.config import RosConfig
 
@@ -350,38 +350,8 @@ def _write_folder(reader: _BagReader, root: Path, ros: RosConfig, files: dict[st
 
 # --- streaming ---------------------------------------------------------------------------------
 
-@dataclass(frozen=True)
-class ImuMessage:
-    t_us: int
-    omega_b: np.ndarray  # body (Applanix) frame [rad/s]
-    acc_b: np.ndarray  # body frame [m/s^2], as the bag's file it came from (gravity per data.imu_gravity)
-    kind: str = "imu"
-
-
-@dataclass(frozen=True)
-class RadarMessage:
-    t_us: int
-    scan: RadarScan
-    kind: str = "radar"
-
-
-@dataclass(frozen=True)
-class CameraMessage:
-    t_us: int
-    rgb: np.ndarray  # (H, W, 3) uint8 at the bag's size
-    kind: str = "camera"
-
-
-@dataclass(frozen=True)
-class GnssMessage:
-    t_us: int
-    pos_enu: np.ndarray  # antenna [easting, northing, altitude] [m]
-    sigma_m: np.ndarray  # 1-sigma per ENU axis [m]
-    kind: str = "gnss"
-
-
 class BagSource:
-    """A bag as the sensor messages of :class:`hybrid.Estimator`, in bag-time order.
+    """A bag as the sensor messages (:mod:`hybrid.messages`) of the engine, in bag-time order.
 
     ``calibration``: the bag's own (``ros.files_topic``) or ``calib``; raw-frame IMU messages are
     rotated into the body frame with it. ``range_res_m``: the radar bin size (``data`` override,

@@ -1,0 +1,5 @@
+"""Message sources: a recording as the time-ordered sensor messages of :mod:`hybrid.messages`.
+
+One file per source: :mod:`hybrid.sources.boreas` (a Boreas folder); a ROS bag is
+:class:`hybrid.ros.bag.BagSource`; any generator of messages is a source too.
+"""
