@@ -1,9 +1,10 @@
 """Checkpoints: plain state_dicts + config + loss weights + normalisation + code version;
 :func:`load_model` (a network and its effective config from a checkpoint).
 
-Settings precedence (one rule for every command): the packaged defaults < the checkpoint's
-stored config (its ``graph:`` section is the recommended graph for that network) < the
-``--config`` file's ``graph:`` section < ``--set`` overrides.
+Settings precedence (one rule for every command and every section): the packaged defaults < the
+checkpoint's stored config (its ``graph:`` section is the recommended graph for that network) <
+the ``--config`` file < ``--set`` overrides; on a checkpoint, a ``--config`` file's ``model:``
+entries that differ from the checkpoint's are refused (:func:`effective_config`).
 
 Loading uses ``torch.load(weights_only=True)``: no arbitrary object is ever unpickled (a
 checkpoint from elsewhere cannot run code on load). Everything stored is a tensor, a number, a string, or a dict/list of those.
@@ -145,22 +146,50 @@ def load_model_state(model: torch.nn.Module, ckpt: Checkpoint, path: str | Path 
 
 def effective_config(ckpt: Checkpoint | None, config_path: str | Path | None = None,
                      overrides: tuple[str, ...] = ()) -> Config:
-    """The config a command runs with (module docstring's precedence). Without a checkpoint (a
-    classical baseline) the base is the packaged defaults, else the checkpoint's config; only
-    the ``graph:`` section of ``config_path`` applies on a checkpoint (its network and data
-    settings are fixed by the weights)."""
-    from hybrid.config import load_config
+    """The config a command runs with (module docstring's precedence), every section from every
+    source: without a checkpoint (a classical front end) the packaged defaults < ``config_path``
+    < ``overrides``; on a checkpoint its stored config < ``config_path`` < ``overrides``.
+
+    On a checkpoint a ``config_path`` ``model:`` entry that differs from the checkpoint's is
+    refused (one line naming the fields): a network's settings are those its weights were
+    trained with, and a whole config file (``configs/default.yaml``...) would change them
+    unnoticed; ``--set model.KEY=VALUE`` changes one on purpose. ``data:`` sizes that no longer
+    fit the network are refused by :class:`hybrid.config.Config`'s own check.
+
+    Raises:
+        ConfigError: unknown keys, wrong types, a refused section as above.
+    """
+    from hybrid.config import load_config, resolve_config_file
     from hybrid.configio import merge, parse_overrides, read_yaml
 
     if ckpt is None:
         return load_config(config_path, overrides)
     raw = config_to_dict(ckpt.config)
     if config_path is not None:
-        extra = read_yaml(config_path)
-        if "graph" in extra:
-            raw = merge(raw, {"graph": extra["graph"]})
+        extra = read_yaml(resolve_config_file(config_path))
+        _refuse_model_changes(ckpt.config, extra.get("model"), config_path)
+        raw = merge(raw, {k: v for k, v in extra.items() if k != "model"})
     raw = merge(raw, parse_overrides(list(overrides)))
     return config_from_dict(raw)
+
+
+def _refuse_model_changes(stored: Config, model: Any, config_path: str | Path) -> None:
+    """Raises ConfigError when the ``model:`` section of a config file changes a stored field."""
+    if not model:
+        return
+    from hybrid.configio import build_dataclass, merge
+    from network.config import ModelConfig
+
+    if not isinstance(model, dict):
+        raise ConfigError(f"{config_path}: model: must be a mapping, got {type(model).__name__}")
+    own = config_to_dict(stored)["model"]
+    asked = build_dataclass(ModelConfig, merge(own, model), "model")
+    changed = [k for k in sorted(model) if getattr(asked, k) != getattr(stored.model, k)]
+    if changed:
+        raise ConfigError(f"{config_path}: model.{', model.'.join(changed)} differ(s) from the "
+                          "checkpoint's: a network runs with the settings it was trained with "
+                          "(drop them from the file, or --set model.KEY=VALUE to change one on "
+                          "purpose)")
 
 
 def load_model(checkpoint: str | Path, device: torch.device | str = "cpu",

@@ -160,27 +160,11 @@ def _add_initial_pose_arg(p: argparse.ArgumentParser) -> None:
                         "odometry line without its stamp)")
 
 
-def _sequence_from_bag(args: argparse.Namespace):
-    """A bag argument becomes a Boreas folder under OUT/sequence (hybrid.ros.bag.import_bag)."""
-    from hybrid.ros.bag import import_bag, is_bag
-
-    if args.sequence is None or not is_bag(args.sequence):
-        if args.calib is not None:
-            log.warning("--calib applies to bag input only; %s is read with its own calib/",
-                        args.sequence)
-        return args.sequence
-    seq = import_bag(args.sequence, args.out / "sequence", _load_cfg(args).ros,
-                     calib_dir=args.calib, overwrite=True)
-    log.info("bag %s read into %s", args.sequence, seq)
-    return seq
-
-
 def cmd_run_sequence(args: argparse.Namespace) -> int:
     from hybrid.pipeline.run_sequence import run_sequence
 
-    sequence = _sequence_from_bag(args)
     summary = run_sequence(
-        sequence=sequence,
+        sequence=args.sequence,
         checkpoint=args.checkpoint,
         front_end=args.front_end,
         out_dir=args.out,
@@ -191,15 +175,9 @@ def cmd_run_sequence(args: argparse.Namespace) -> int:
         device=args.device,
         initial_pose=args.initial_pose,
         rerun_path=args.rerun,
+        calib_dir=args.calib,
+        odometry_bag=args.odometry_bag,
     )
-    if args.odometry_bag is not None:
-        from hybrid.data.calib import read_calibration
-        from hybrid.ros.bag import write_run_odometry
-
-        seq_dir = Path(sequence) if sequence is not None else next(args.out.glob("default-sequence/*"))
-        n = write_run_odometry(args.out, read_calibration(seq_dir / "calib"), args.odometry_bag,
-                               _load_cfg(args).ros)
-        log.info("%d smoothed poses written to %s", n, args.odometry_bag)
     if args.json:
         _print_json(summary.metrics)
     else:

@@ -1,14 +1,8 @@
 """Streaming ego-motion estimator: push sensor messages in time order, get poses as they come.
 
 For mapping pipelines that receive radar, camera, IMU (and GNSS) messages live. The same
-network and factor graph as ``hybrid run-sequence --mode incremental``, one radar frame at a
-time::
-
-    est = Estimator("raci.pt", calib, T_w_b0)
-    for msg in stream:                       # each sensor in time order
-        for pose in est.push_imu(t_us, omega_b, acc_b):   # or push_radar / push_camera / ...
-            publish(pose.t_us, pose.T_w_radar, pose.cov_rot_trans)
-    est.flush()
+front end and factor graph as ``hybrid run-sequence --mode incremental``, one radar frame at
+a time; the example (a generator of messages through the engine) is README's "Streaming API".
 
 A radar frame ``(k-1, k)`` is processed as soon as its inputs are complete
 (:mod:`hybrid.engine.assembly`: the IMU stream is the clock; the camera image of each stamp is

@@ -7,7 +7,7 @@ Estimator` method of its ``kind``. A new sensor adds its message type, its entry
 """
 from __future__ import annotations
 
-from typing import Any, Callable, Iterable, Optional
+from typing import Any, Callable, Iterable, Iterator, Optional
 
 from hybrid.engine.estimate import PoseEstimate
 from hybrid.errors import DataError
@@ -32,6 +32,14 @@ def push_message(est: Any, msg: Any) -> list[PoseEstimate]:
         raise DataError(f"message {type(msg).__name__} at t={getattr(msg, 't_us', '?')} us: kind "
                         f"{getattr(msg, 'kind', None)!r}, expected one of {', '.join(PUSH)}")
     return push(est, msg)
+
+
+def estimates(est: Any, messages: Iterable[Any]) -> Iterator[PoseEstimate]:
+    """The estimates of ``messages`` pushed into ``est`` in order, each as soon as it is
+    available, then those of ``est.flush()`` (the end of the stream)."""
+    for msg in messages:
+        yield from push_message(est, msg)
+    yield from est.flush()
 
 
 def run_messages(est: Any, messages: Iterable[Any],

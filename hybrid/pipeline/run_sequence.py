@@ -103,7 +103,8 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
                  config_path: str | Path | None = None, device: str | None = None,
                  progress: bool = True, initial_pose: str | None = None,
                  rerun_path: str | Path | None = None,
-                 front_end: str | Path | None = None) -> RunSummary:
+                 front_end: str | Path | None = None, calib_dir: str | Path | None = None,
+                 odometry_bag: str | Path | None = None) -> RunSummary:
     """Replay one sequence through the engine (front end, bridge, graph); smooth; evaluate where
     ground truth exists; write, plot (and, with ``rerun_path``, record for the Rerun viewer).
 
@@ -112,7 +113,9 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     shipped checkpoint. ``initial_pose``: the first body pose
     (:func:`hybrid.engine.initial_pose.initial_pose`: ``identity`` by default, ``gnss``, or 12
     numbers). Without ground truth the trajectories are written in that frame and metrics.json
-    says that no error can be computed.
+    says that no error can be computed. A ROS bag ``sequence`` is read with the effective
+    config's ``ros:`` topics (``calib_dir``: the calibration of a bag that carries none);
+    ``odometry_bag``: the smoothed poses also written there as ``nav_msgs/Odometry``.
     """
     from hybrid.engine.replay import estimate_sequence
     from hybrid.front_ends import resolve_front_end
@@ -132,7 +135,7 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     dev = resolve_device(device)
     choice = resolve_front_end(spec, dev, overrides, config_path)
     cfg, model = choice.cfg, choice.model
-    seq_path = Path(sequence) if sequence is not None else default_sequence(out_dir)
+    seq_path = _sequence_path(sequence, out_dir, cfg, calib_dir)
     seq = BoreasSequence(seq_path, cfg.data)
     seq.validate()  # every table, the calibration and metadata, before the front end runs
 
@@ -172,9 +175,31 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     if rerun_path is not None:
         files.append(viewer.write_recording(rerun_path, *viewer.records_from_run(
             seq, rel.frames, cfg.data, shown, capture, est.runs["smoothed"].result), title=seq.name))
+    if odometry_bag is not None:
+        from hybrid.ros.bag import write_run_odometry
+
+        n = write_run_odometry(out_dir, seq.calib, odometry_bag, cfg.ros)
+        log.info("%d smoothed poses written to %s", n, odometry_bag)
     table = (f"{seq.name} ({seq.weather}), {n_frames} frames, {length:.0f} m, mode {mode}\n\n"
              + body + f"\n\nwritten to {out_dir}")
     return RunSummary(metrics=metrics, table=table, out_dir=out_dir, files=files)
+
+
+def _sequence_path(sequence: str | Path | None, out_dir: Path, cfg, calib_dir) -> Path:
+    """The sequence folder: the given one, the default drive (simulated once), or a bag's
+    messages written as a folder under ``OUT/sequence`` (:func:`hybrid.ros.bag.import_bag`, the
+    topics of ``cfg.ros``)."""
+    if sequence is None:
+        return default_sequence(out_dir)
+    from hybrid.ros.bag import import_bag, is_bag
+
+    if not is_bag(sequence):
+        if calib_dir is not None:
+            log.warning("--calib applies to bag input only; %s is read with its own calib/", sequence)
+        return Path(sequence)
+    seq = import_bag(sequence, out_dir / "sequence", cfg.ros, calib_dir=calib_dir, overwrite=True)
+    log.info("bag %s read into %s", sequence, seq)
+    return seq
 
 
 def _stats(name: str, est, cfg, gt, n_frames: int, T_b_r: np.ndarray) -> dict[str, Any]:
