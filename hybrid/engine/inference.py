@@ -22,6 +22,7 @@ from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import DataError
 from hybrid.geometry import compose_relative, vec_to_pose
 from hybrid.engine.sources import RelativePoses
+from hybrid.progress import Progress
 from hybrid.trajectory import Trajectory
 from network.prior import frame_dt_from_stamps
 
@@ -58,30 +59,23 @@ def predict_sequence(model: torch.nn.Module, sequence: BoreasSequence | str,
     runs = consecutive_runs(frames)
     run_starts = {a for a, _ in runs}
     chunks = [(s, min(chunk, e - s)) for a, e in runs for s in range(a, e, chunk)]
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(frames), desc=f"network {ds.sequences[0].name}", unit="frame")
     state, cache = None, None
-    for start, n in chunks:
-        if start in run_starts:  # a new run (after a gap): reset the temporal state
-            state, cache = None, None
-        batch = _to_device(ds.load_window(0, start, n), device)
-        out = model(batch["radar"], batch["camera"], batch["imu"],
-                    camera_valid=batch["camera_valid"], radar_valid=batch["radar_valid"],
-                    state=state, cache=cache, frame_dt_s=frame_dt_from_stamps(batch["t_us"]),
-                    R_pose_body=batch["R_pose_body"])
-        state, cache = out.state, out.cache  # the next chunk starts at this chunk's last scan
-        poses.append(out.pose[0].double().cpu().numpy())
-        covs.append(out.cov[0].double().cpu().numpy())
-        flags.append(out.flags[0].cpu().numpy())
-        for name, m in out.masks.items():
-            masks.setdefault(name, []).append(m[0].float().cpu().numpy())
-        if bar is not None:
-            bar.update(n)
-    if bar is not None:
-        bar.close()
+    with Progress(len(frames), f"network {ds.sequences[0].name}", progress) as bar:
+        for start, n in chunks:
+            if start in run_starts:  # a new run (after a gap): reset the temporal state
+                state, cache = None, None
+            batch = _to_device(ds.load_window(0, start, n), device)
+            out = model(batch["radar"], batch["camera"], batch["imu"],
+                        camera_valid=batch["camera_valid"], radar_valid=batch["radar_valid"],
+                        state=state, cache=cache, frame_dt_s=frame_dt_from_stamps(batch["t_us"]),
+                        R_pose_body=batch["R_pose_body"])
+            state, cache = out.state, out.cache  # the next chunk starts at this chunk's last scan
+            poses.append(out.pose[0].double().cpu().numpy())
+            covs.append(out.cov[0].double().cpu().numpy())
+            flags.append(out.flags[0].cpu().numpy())
+            for name, m in out.masks.items():
+                masks.setdefault(name, []).append(m[0].float().cpu().numpy())
+            bar.advance(n)
     return RelativePoses(
         frames=frames,
         pose=np.concatenate(poses),
@@ -118,3 +112,4 @@ def resolve_device(name: str | None) -> torch.device:
     if name in (None, "auto"):
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     return torch.device(name)
+

@@ -147,7 +147,7 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     rel = rp.rel
     n_frames = len(rel.frames)
     n_cam_missing = int((rel.flags[:, 0] < 0.5).sum())
-    if n_cam_missing and cfg.model.use_camera:  # a radar + IMU model never reads the camera
+    if n_cam_missing and model is not None and cfg.model.use_camera:  # else no camera is read
         log.warning("%s: %d of %d frames without a valid camera pair: the network ran with the "
                     "camera flagged missing", seq.name, n_cam_missing, n_frames)
     T_b_r = seq.calib.T_applanix_radar

@@ -161,7 +161,7 @@ def simulate_recipe(recipe_yaml: str | Path, out_dir: str | Path, workers: int =
         (out_dir / job.split).mkdir(parents=True, exist_ok=True)
     cfg = dataclasses.replace(recipe.sim, workers=1)
     paths: dict[SequenceJob, Path] = {}
-    bar = tqdm(total=len(recipe.jobs), desc="simulate", unit="seq", disable=not progress)
+    bar = tqdm(total=len(recipe.jobs), desc="simulate", unit="seq", disable=None if progress else True)
     try:
         if workers == 1:
             for job in recipe.jobs:
