@@ -25,7 +25,8 @@ from hybrid.geometry import inverse, so3_log
 from hybrid.pipeline.evaluate import evaluate
 from hybrid.engine.inference import predict_sequence
 from hybrid.engine.initial_pose import initial_pose, parse_pose, pose_from_gnss
-from hybrid.engine.replay import _messages, estimate_sequence
+from hybrid.engine.replay import estimate_sequence
+from hybrid.sources.boreas import BoreasSource
 from hybrid.evaluation import smooth
 from hybrid.sim.faults import parse_fault_specs
 from hybrid.sim.writer import simulate_sequence
@@ -92,7 +93,7 @@ def test_offline_incremental_equals_streaming(fault_seq, loaded, offline):
     seq = BoreasSequence(fault_seq, cfg.data)
     imu = seq.imu_body()
     arrival = {0: 0, 2: 20_000, 3: 60_000}
-    msgs = sorted(_messages(seq, True, []), key=lambda m: (m[0] + arrival[m[1]], m[1]))
+    msgs = sorted(BoreasSource(seq).order(), key=lambda m: (m[0] + arrival[m[1]], m[1]))
     est = Estimator(None, seq.calib, np.eye(4), model=model, config=cfg,
                     options=EstimatorOptions(camera_latency_s=0.1))
     live = []

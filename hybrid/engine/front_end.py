@@ -19,7 +19,7 @@ drive).
 """
 from __future__ import annotations
 
-from typing import Any, Optional, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -105,7 +105,3 @@ def pose_frame_output(T_r_r1: np.ndarray, cov_t_rpy: np.ndarray, T_b_r: np.ndarr
     T_p_r = inverse(T_b_pose) @ T_b_r
     return pose_to_vec(T_p_r @ T_r_r1 @ inverse(T_p_r)), np.array(cov_t_rpy, dtype=float)
 
-
-def optional_camera_ok(cameras: tuple[Optional[Any], Optional[Any]]) -> bool:
-    """Whether both stamps of a frame had a valid camera image (False without camera)."""
-    return all(c is not None and c.ok for c in cameras)

@@ -11,6 +11,7 @@ pytest.importorskip("rosbags")
 import hybrid  # noqa: E402
 from hybrid.data.sequence import BoreasSequence  # noqa: E402
 from hybrid.engine.estimator import Estimator  # noqa: E402
+from hybrid.engine.stream import estimates  # noqa: E402
 from hybrid.ros.bag import BagSource, OdometryBagWriter, export_bag, read_odometry_bag  # noqa: E402
 from tiny import tiny_sim_config  # noqa: E402
 
@@ -26,25 +27,12 @@ def setup(tmp_path_factory):
     return BoreasSequence(seq_dir), SHIPPED, export_bag(seq_dir, root / "drive.bag")
 
 
-def _push(est: Estimator, msg) -> list:
-    if msg.kind == "imu":
-        return est.push_imu(msg.t_us, msg.omega_b, msg.acc_b)
-    if msg.kind == "radar":
-        return est.push_radar(msg.t_us, msg.scan)
-    if msg.kind == "camera":
-        return est.push_camera(msg.t_us, msg.rgb)
-    return []  # GNSS off in the estimator's default options
-
-
 def test_estimator_from_bag_equals_estimator_from_folder(setup, tmp_path):
     seq, ckpt, bag = setup
     T0 = seq.poses("applanix").T_enu_sensor[0]
     src = BagSource(bag)
     est_bag = Estimator(ckpt, src.calibration, T0)
-    online = []
-    for msg in src:
-        online += _push(est_bag, msg)
-    online += est_bag.flush()
+    online = list(estimates(est_bag, src))  # the bag's messages straight into the engine
 
     est_dir = Estimator(ckpt, seq.calib, T0)
     imu = seq.imu_body()
