@@ -99,11 +99,11 @@ class EstimatorOptions:
 
 
 class Estimator:
-    """Streaming RaCI-Net + ISAM2 estimator (see the module docstring).
+    """Streaming front end (RaCI-Net by default) + ISAM2 estimator (see the module docstring).
 
     Args:
         checkpoint: a checkpoint path (``hybrid.checkpoint.load_model``), or None when
-            ``model`` and ``config`` are given.
+            ``config`` and ``model`` or ``front_end`` are given.
         calib: the vehicle's calibration (``T_applanix_radar`` maps network poses to the body).
         T_w_b0: (4, 4) body pose at the first radar stamp that starts a frame (default identity).
         model, config: an already loaded RaciNet and its :class:`hybrid.config.Config`.

@@ -68,6 +68,9 @@ def resolve_front_end(spec: str | Path, device: Any = "cpu", overrides: tuple[st
                               lambda calib: module.make(cfg, calib))
     path = Path(spec)
     if not path.is_file():
+        if path.suffix or len(path.parts) > 1:  # meant as a file
+            raise CheckpointError(f"checkpoint not found: {path} (front ends by name: "
+                                  f"{', '.join(REGISTRY)})")
         raise CheckpointError(f"front end {text!r}: no such name and no checkpoint file; known: "
                               + known())
     from hybrid.bridge import network_measures

@@ -123,17 +123,8 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     if rerun_path is not None:
         viewer.require_rerun()
     out_dir = check_output_dir(out_dir)  # nothing is created until there is something to write
-    if front_end is not None and checkpoint is not None and str(front_end) != str(checkpoint):
-        raise ConfigError(f"--front-end {front_end} and --checkpoint {checkpoint}: give one "
-                          "(--checkpoint is the older name of --front-end)")
-    spec = front_end if front_end is not None else checkpoint
-    if spec is None:
-        spec = DEFAULT_CHECKPOINT
-        if not spec.is_file():
-            raise CheckpointError(f"the shipped checkpoint {spec} is missing; pass "
-                                  "--front-end (train one with 'hybrid train')")
     dev = resolve_device(device)
-    choice = resolve_front_end(spec, dev, overrides, config_path)
+    choice = resolve_front_end(_front_end_spec(front_end, checkpoint), dev, overrides, config_path)
     cfg, model = choice.cfg, choice.model
     seq_path = _sequence_path(sequence, out_dir, cfg, calib_dir)
     seq = BoreasSequence(seq_path, cfg.data)
@@ -183,6 +174,21 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     table = (f"{seq.name} ({seq.weather}), {n_frames} frames, {length:.0f} m, mode {mode}\n\n"
              + body + f"\n\nwritten to {out_dir}")
     return RunSummary(metrics=metrics, table=table, out_dir=out_dir, files=files)
+
+
+def _front_end_spec(front_end: str | Path | None, checkpoint: str | Path | None) -> str | Path:
+    """What ``--front-end`` / ``--checkpoint`` (its older name) ask for; the shipped checkpoint
+    without either."""
+    if front_end is not None and checkpoint is not None and str(front_end) != str(checkpoint):
+        raise ConfigError(f"--front-end {front_end} and --checkpoint {checkpoint}: give one "
+                          "(--checkpoint is the older name of --front-end)")
+    spec = front_end if front_end is not None else checkpoint
+    if spec is None:
+        spec = DEFAULT_CHECKPOINT
+        if not spec.is_file():
+            raise CheckpointError(f"the shipped checkpoint {spec} is missing; pass "
+                                  "--front-end (train one with 'hybrid train')")
+    return spec
 
 
 def _sequence_path(sequence: str | Path | None, out_dir: Path, cfg, calib_dir) -> Path:
