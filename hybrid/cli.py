@@ -315,9 +315,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_config_args(p)
     p.set_defaults(func=cmd_train)
 
-    p = sub.add_parser("run-sequence", help="network + factor graph on one sequence; "
+    p = sub.add_parser("run-sequence", help="front end + factor graph on one sequence; "
                                             "open-loop vs smoothed metrics and plots",
-                       description="Run RaCI-Net over a sequence, compose the open-loop "
+                       description="Run a front end (RaCI-Net, radar ICP, KISS-ICP or the "
+                                   "correlation prior) over a sequence, compose the open-loop "
                                    "trajectory, smooth it with IMU preintegration (and GNSS), "
                                    "evaluate both with the KITTI metrics, write trajectories, "
                                    "metrics.json and plots. Without SEQUENCE, simulates a short "
