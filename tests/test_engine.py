@@ -308,6 +308,6 @@ def test_gnss_replay_reusing_the_network_outputs_equals_running_it(fault_seq, lo
     dp, dr = _errors(reused.T_w_b, rerun.T_w_b)
     assert dp <= POS_TOL_M and dr <= ROT_TOL_RAD
     np.testing.assert_allclose(reused.cov_rot_trans, rerun.cov_rot_trans, rtol=1e-9, atol=1e-12)
-    with pytest.raises(RuntimeError, match="no recorded network output"):
+    with pytest.raises(RuntimeError, match="no recorded front-end output"):
         replay_sequence(seq, model, cfg, T_w_b0, network_outputs=dataclasses.replace(
             offline.replay.rel, frames=offline.replay.rel.frames[:-1], pose=offline.replay.rel.pose[:-1]))

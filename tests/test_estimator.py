@@ -284,7 +284,7 @@ def test_constructor_needs_checkpoint_or_model(clean_seq, loaded):
     from hybrid.errors import ConfigError
 
     seq = BoreasSequence(clean_seq, loaded[1].data)
-    with pytest.raises(ConfigError, match="checkpoint path, or both model= and config="):
+    with pytest.raises(ConfigError, match="checkpoint path, or config= with model= or front_end="):
         Estimator(None, seq.calib, model=loaded[0])
     with pytest.raises(DataError, match=r"T_w_b0 must be a finite \(4, 4\) pose"):
         Estimator(None, seq.calib, np.eye(3), model=loaded[0], config=loaded[1])
