@@ -160,28 +160,13 @@ def _add_initial_pose_arg(p: argparse.ArgumentParser) -> None:
                         "odometry line without its stamp)")
 
 
-def _sequence_from_bag(args: argparse.Namespace):
-    """A bag argument becomes a Boreas folder under OUT/sequence (hybrid.ros.bag.import_bag)."""
-    from hybrid.ros.bag import import_bag, is_bag
-
-    if args.sequence is None or not is_bag(args.sequence):
-        if args.calib is not None:
-            log.warning("--calib applies to bag input only; %s is read with its own calib/",
-                        args.sequence)
-        return args.sequence
-    seq = import_bag(args.sequence, args.out / "sequence", _load_cfg(args).ros,
-                     calib_dir=args.calib, overwrite=True)
-    log.info("bag %s read into %s", args.sequence, seq)
-    return seq
-
-
 def cmd_run_sequence(args: argparse.Namespace) -> int:
     from hybrid.pipeline.run_sequence import run_sequence
 
-    sequence = _sequence_from_bag(args)
     summary = run_sequence(
-        sequence=sequence,
+        sequence=args.sequence,
         checkpoint=args.checkpoint,
+        front_end=args.front_end,
         out_dir=args.out,
         mode=args.mode,
         use_gnss=args.gnss,
@@ -190,15 +175,9 @@ def cmd_run_sequence(args: argparse.Namespace) -> int:
         device=args.device,
         initial_pose=args.initial_pose,
         rerun_path=args.rerun,
+        calib_dir=args.calib,
+        odometry_bag=args.odometry_bag,
     )
-    if args.odometry_bag is not None:
-        from hybrid.data.calib import read_calibration
-        from hybrid.ros.bag import write_run_odometry
-
-        seq_dir = Path(sequence) if sequence is not None else next(args.out.glob("default-sequence/*"))
-        n = write_run_odometry(args.out, read_calibration(seq_dir / "calib"), args.odometry_bag,
-                               _load_cfg(args).ros)
-        log.info("%d smoothed poses written to %s", n, args.odometry_bag)
     if args.json:
         _print_json(summary.metrics)
     else:
@@ -336,9 +315,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_config_args(p)
     p.set_defaults(func=cmd_train)
 
-    p = sub.add_parser("run-sequence", help="network + factor graph on one sequence; "
+    p = sub.add_parser("run-sequence", help="front end + factor graph on one sequence; "
                                             "open-loop vs smoothed metrics and plots",
-                       description="Run RaCI-Net over a sequence, compose the open-loop "
+                       description="Run a front end (RaCI-Net, radar ICP, KISS-ICP or the "
+                                   "correlation prior) over a sequence, compose the open-loop "
                                    "trajectory, smooth it with IMU preintegration (and GNSS), "
                                    "evaluate both with the KITTI metrics, write trajectories, "
                                    "metrics.json and plots. Without SEQUENCE, simulates a short "
@@ -351,8 +331,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--odometry-bag", type=Path, default=None, metavar="BAG",
                    help="also write the smoothed poses as nav_msgs/Odometry (covariance in ROS "
                         "order x y z rx ry rz) to BAG (.bag: ROS 1, else a ROS 2 folder)")
+    p.add_argument("--front-end", dest="front_end", default=None, metavar="NAME|CKPT",
+                   help="what turns each radar frame into a relative pose: radar-icp, kiss-icp "
+                        "('kiss' extra), correlation, or a RaCI-Net checkpoint (default: the "
+                        "shipped checkpoint)")
     p.add_argument("--checkpoint", type=Path, default=None,
-                   help="model checkpoint (default: the shipped checkpoint)")
+                   help="a RaCI-Net checkpoint (the same as --front-end CKPT)")
     p.add_argument("--out", type=Path, default=Path("out/run-sequence"), help="output folder")
     p.add_argument("--mode", choices=("batch", "incremental"), default="batch",
                    help="batch Levenberg-Marquardt or incremental ISAM2 smoothing")

@@ -49,5 +49,9 @@ def test_checkpoint_without_digest_loads(tmp_path):
     del payload["model_sha256"]
     torch.save(payload, tmp_path / "old.pt")
     assert load_checkpoint(tmp_path / "old.pt").epoch == 1
-    assert "model_sha256" not in torch.load(DEFAULT_CHECKPOINT, weights_only=True)
-    load_checkpoint(DEFAULT_CHECKPOINT)  # the shipped one predates the digest
+
+
+def test_shipped_checkpoint_carries_a_matching_digest():
+    payload = torch.load(DEFAULT_CHECKPOINT, weights_only=True)
+    assert payload["model_sha256"] == state_digest(payload["model"])
+    load_checkpoint(DEFAULT_CHECKPOINT)

@@ -28,12 +28,11 @@ from typing import Any
 import numpy as np
 
 from hybrid import viewer
-from hybrid.checkpoint import load_model
 from hybrid.consistency import pose_consistency, relative_pose_consistency
 from hybrid.constants import US_PER_S
 from hybrid.data.sequence import BoreasSequence
 from hybrid.engine.inference import resolve_device
-from hybrid.errors import CheckpointError, DataError
+from hybrid.errors import CheckpointError, ConfigError, DataError
 from hybrid.evaluation import anchor_to_ground_truth, ground_truth_trajectory
 from hybrid.geometry import inverse
 from hybrid.metrics import evaluate_trajectory
@@ -125,42 +124,48 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
                  use_gnss: bool = False, overrides: tuple[str, ...] = (),
                  config_path: str | Path | None = None, device: str | None = None,
                  progress: bool = True, initial_pose: str | None = None,
-                 rerun_path: str | Path | None = None) -> RunSummary:
-    """Replay one sequence through the engine (network, bridge, graph); smooth; evaluate where
+                 rerun_path: str | Path | None = None,
+                 front_end: str | Path | None = None, calib_dir: str | Path | None = None,
+                 odometry_bag: str | Path | None = None) -> RunSummary:
+    """Replay one sequence through the engine (front end, bridge, graph); smooth; evaluate where
     ground truth exists; write, plot (and, with ``rerun_path``, record for the Rerun viewer).
 
-    ``initial_pose``: the first body pose (:func:`hybrid.engine.initial_pose.initial_pose`:
-    ``identity`` by default, ``gnss``, or 12 numbers). Without ground truth the trajectories are
-    written in that frame and metrics.json says that no error can be computed.
+    ``front_end``: a name of :data:`hybrid.front_ends.REGISTRY` (``radar-icp``, ``kiss-icp``,
+    ``correlation``) or a checkpoint; ``checkpoint`` is the same (the older name); default: the
+    shipped checkpoint. ``initial_pose``: the first body pose
+    (:func:`hybrid.engine.initial_pose.initial_pose`: ``identity`` by default, ``gnss``, or 12
+    numbers). Without ground truth the trajectories are written in that frame and metrics.json
+    says that no error can be computed. A ROS bag ``sequence`` is read with the effective
+    config's ``ros:`` topics (``calib_dir``: the calibration of a bag that carries none);
+    ``odometry_bag``: the smoothed poses also written there as ``nav_msgs/Odometry``.
     """
     from hybrid.engine.replay import estimate_sequence
+    from hybrid.front_ends import resolve_front_end
 
     if rerun_path is not None:
         viewer.require_rerun()
     out_dir = check_output_dir(out_dir)  # nothing is created until there is something to write
-    if checkpoint is None:
-        checkpoint = DEFAULT_CHECKPOINT
-        if not checkpoint.is_file():
-            raise CheckpointError(f"the shipped checkpoint {checkpoint} is missing; pass "
-                                  "--checkpoint (train one with 'hybrid train')")
     dev = resolve_device(device)
-    model, cfg, _ = load_model(checkpoint, dev, overrides, config_path)
-    seq_path = Path(sequence) if sequence is not None else default_sequence(out_dir)
+    choice = resolve_front_end(_front_end_spec(front_end, checkpoint), dev, overrides, config_path)
+    cfg, model = choice.cfg, choice.model
+    seq_path = _sequence_path(sequence, out_dir, cfg, calib_dir)
     seq = BoreasSequence(seq_path, cfg.data)
-    seq.validate()  # every table, the calibration and metadata, before the network runs
+    seq.validate()  # every table, the calibration and metadata, before the front end runs
     if use_gnss:
         _check_gnss_usable(seq)
 
     # Locked against a second run; a user's file where an output goes stops the run here.
-    with RunOutputs(out_dir, RUN_OUTPUTS, inputs=(config_path, checkpoint),
+    with RunOutputs(out_dir, RUN_OUTPUTS, inputs=(config_path, choice.checkpoint),
                     command="run-sequence") as outputs:
-        with viewer.RadarMatchCapture(model) if rerun_path else contextlib.nullcontext() as capture:
-            est = estimate_sequence(seq, model, cfg, mode, use_gnss, initial_pose, dev, progress)
+        capture_on = rerun_path is not None and model is not None  # the network's matches
+        with viewer.RadarMatchCapture(model) if capture_on else contextlib.nullcontext() as capture:
+            est = estimate_sequence(seq, model, cfg, mode, use_gnss, initial_pose, dev, progress,
+                                    front_end=choice.make(seq.calib))
         rp = est.replay
         rel = rp.rel
         n_frames = len(rel.frames)
         n_cam_missing = int((rel.flags[:, 0] < 0.5).sum())
-        if n_cam_missing and cfg.model.use_camera:  # a radar + IMU model never reads the camera
+        if n_cam_missing and model is not None and cfg.model.use_camera:  # else no camera is read
             log.warning("%s: %d of %d frames without a valid camera pair: the network ran with the "
                         "camera flagged missing", seq.name, n_cam_missing, n_frames)
         T_b_r = seq.calib.T_applanix_radar
@@ -171,7 +176,8 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
             est = anchor_to_ground_truth(est, gt.T_world_sensor[0] @ inverse(T_b_r))
 
         metrics: dict[str, Any] = {
-            "sequence": seq.name, "weather": seq.weather, "checkpoint": str(checkpoint),
+            "sequence": seq.name, "weather": seq.weather, "front_end": choice.name,
+            "checkpoint": str(choice.checkpoint) if choice.checkpoint is not None else None,
             "mode": mode, "frames": n_frames,
             "path_length_m": gt.path_length_m() if gt is not None else est.open_loop.path_length_m(),
             "network_ms_per_frame": 1e3 * rp.network_seconds / n_frames,
@@ -191,9 +197,46 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     if rerun_path is not None:
         files.append(viewer.write_recording(rerun_path, *viewer.records_from_run(
             seq, rel.frames, cfg.data, shown, capture, est.runs["smoothed"].result), title=seq.name))
+    if odometry_bag is not None:
+        from hybrid.ros.bag import write_run_odometry
+
+        n = write_run_odometry(out_dir, seq.calib, odometry_bag, cfg.ros)
+        log.info("%d smoothed poses written to %s", n, odometry_bag)
     table = (f"{seq.name} ({seq.weather}), {n_frames} frames, {length:.0f} m, mode {mode}\n\n"
              + body + f"\n\nwritten to {out_dir}")
     return RunSummary(metrics=metrics, table=table, out_dir=out_dir, files=files)
+
+
+def _front_end_spec(front_end: str | Path | None, checkpoint: str | Path | None) -> str | Path:
+    """What ``--front-end`` / ``--checkpoint`` (its older name) ask for; the shipped checkpoint
+    without either."""
+    if front_end is not None and checkpoint is not None and str(front_end) != str(checkpoint):
+        raise ConfigError(f"--front-end {front_end} and --checkpoint {checkpoint}: give one "
+                          "(--checkpoint is the older name of --front-end)")
+    spec = front_end if front_end is not None else checkpoint
+    if spec is None:
+        spec = DEFAULT_CHECKPOINT
+        if not spec.is_file():
+            raise CheckpointError(f"the shipped checkpoint {spec} is missing; pass "
+                                  "--front-end (train one with 'hybrid train')")
+    return spec
+
+
+def _sequence_path(sequence: str | Path | None, out_dir: Path, cfg, calib_dir) -> Path:
+    """The sequence folder: the given one, the default drive (simulated once), or a bag's
+    messages written as a folder under ``OUT/sequence`` (:func:`hybrid.ros.bag.import_bag`, the
+    topics of ``cfg.ros``)."""
+    if sequence is None:
+        return default_sequence(out_dir)
+    from hybrid.ros.bag import import_bag, is_bag
+
+    if not is_bag(sequence):
+        if calib_dir is not None:
+            log.warning("--calib applies to bag input only; %s is read with its own calib/", sequence)
+        return Path(sequence)
+    seq = import_bag(sequence, out_dir / "sequence", cfg.ros, calib_dir=calib_dir, overwrite=True)
+    log.info("bag %s read into %s", sequence, seq)
+    return seq
 
 
 def _stats(name: str, est, cfg, gt, n_frames: int, T_b_r: np.ndarray) -> dict[str, Any]:
@@ -265,10 +308,11 @@ def _plot_run(plot_dir: Path, seq: BoreasSequence, est, gt, metrics: dict[str, A
             plot_dir / "segment_errors.png",
             {k: metrics[k] for k in ("open_loop", "smoothed", "smoothed_gnss") if k in metrics}))
     rel = est.replay.rel
-    if rel.masks:
+    if rel.frames:  # every front end gets the figure (the same files for every run)
         t0_us = np.array([f.t0_us for f in rel.frames])
         files.append(plots.plot_masks(plot_dir / "attention_masks.png", rel.masks,
-                                      (t0_us - t0_us[0]) / US_PER_S, rel.flags))
+                                      (t0_us - t0_us[0]) / US_PER_S, rel.flags,
+                                      no_masks=f"front end {metrics['front_end']}"))
     if gt is not None:
         base = est.runs["smoothed"]
         res = base.result
