@@ -17,10 +17,12 @@ from hybrid.geometry import inverse
 
 NAME = "kiss-icp"
 MEASURES = {"rotation_measured": True, "planar": True}
-# 1-sigma of a KISS-ICP relative pose [t(3) m, r(3) rad]: for now radar ICP's (the tolerance its
-# tests state for clear weather, 0.3 m and 0.5 deg; z, roll and pitch unobserved by a planar
-# radar). Not fitted yet (benchmarks/bench_kiss_icp.py prints the errors to fit on).
-KISS_ICP_SIGMAS = np.array([0.3, 0.3, 0.5, np.radians(1.0), np.radians(1.0), np.radians(0.5)])
+# 1-sigma of a KISS-ICP relative pose [t(3) m, r(3) rad], fitted on the validation split of
+# configs/sim/default.yaml (6 of its 8 drives, 2884 frames; benchmarks/calibrate_covariance.py
+# baseline:kiss-icp --no-inflation: x 0.26, y 0.16, yaw 0.22 times the earlier 0.3 m / 0.5 deg;
+# its tails are heavy: per-frame NEES/dof mean 98, median 3.8). z, roll and pitch unobserved by a
+# planar radar.
+KISS_ICP_SIGMAS = np.array([0.077, 0.049, 0.5, np.radians(1.0), np.radians(1.0), np.radians(0.11)])
 
 
 class KissIcpFrontEnd:

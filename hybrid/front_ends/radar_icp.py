@@ -15,11 +15,12 @@ from hybrid.engine.messages import check_polar_radar
 
 NAME = "radar-icp"
 MEASURES = {"rotation_measured": True, "planar": True}
-# 1-sigma of a radar-ICP relative pose [t(3) m, r(3) rad]: the tolerance the ICP tests state for
-# clear weather (0.3 m, 0.5 deg in yaw); z, roll and pitch are unobserved by a planar radar (the
-# graph loosens them, graph.between_sigma_z_m / between_sigma_tilt_rad). Not fitted yet: the
-# values of the first baseline runs (benchmarks/bench_kiss_icp.py prints the errors to fit on).
-RADAR_ICP_SIGMAS = np.array([0.3, 0.3, 0.5, np.radians(1.0), np.radians(1.0), np.radians(0.5)])
+# 1-sigma of a radar-ICP relative pose [t(3) m, r(3) rad], fitted on the validation split of
+# configs/sim/default.yaml (8 drives, 3945 frames; benchmarks/calibrate_covariance.py
+# baseline:radar-icp --no-inflation: the robust spread of its errors, x 0.22, y 0.16 and yaw
+# 0.24 times the earlier 0.3 m / 0.5 deg). z, roll and pitch are unobserved by a planar radar
+# (the graph loosens them, graph.between_sigma_z_m / between_sigma_tilt_rad).
+RADAR_ICP_SIGMAS = np.array([0.066, 0.048, 0.5, np.radians(1.0), np.radians(1.0), np.radians(0.12)])
 
 
 class RadarIcpFrontEnd:

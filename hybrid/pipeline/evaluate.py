@@ -24,6 +24,9 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import hashlib
+import importlib
+import inspect
 import io
 import json
 import logging
@@ -138,6 +141,10 @@ class _Model:
                 network.pop("covariance_sigma_scale")
             settings = {"model": self.spec if self.model is None else None, "data": cfg["data"],
                         "network": network, "engine": "replay"}
+            if self.model is None and self.name in REGISTRY:
+                # a classical front end's code (its fixed sigmas included) shapes its outputs
+                module = importlib.import_module(REGISTRY[self.name])
+                settings["front_end"] = hashlib.sha256(inspect.getsource(module).encode()).hexdigest()
             self._source = source_id(settings, None if self.model is None
                                      else self.model.state_dict())
         return self._source
