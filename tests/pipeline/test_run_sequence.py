@@ -287,9 +287,10 @@ def test_evaluate_tables(tiny_dataset, tiny_checkpoint, tmp_path):
     icp = res["radar-icp"]["aggregate"]["smoothed"]
     assert set(icp["kitti_3d"]) == {"t_err_pct", "r_err_deg_per_100m"}
     assert icp["ate_m"] is not None and icp["ate_m"] < 5.0
-    # per-frame NEES of the ICP's fixed covariances (0.3 m, 0.5 deg: loose for clear weather)
+    # per-frame NEES of the ICP's sigmas fitted on the validation split: near the dimension (6),
+    # not the 0.04 of the earlier 0.3 m / 0.5 deg
     icp_frames = res["radar-icp"]["aggregate"]["open_loop"]
-    assert 0 < icp_frames["nees"] < 6 and icp_frames["cov_2sigma"] > 0.9
+    assert 1.5 < icp_frames["nees"] < 24 and icp_frames["cov_2sigma"] > 0.6, icp_frames
     # and how correlated its frame errors are, with the Gauss-Markov fit, in JSON and Markdown
     corr = icp_frames["error_correlation"]
     assert len(corr["acf"]) == 40 and corr["frame_dt_s"] == pytest.approx(0.25, abs=0.01)
