@@ -489,3 +489,36 @@ def test_encoding_cache_changes_nothing_but_the_work(seq_name, loaded, request):
     n_net = sum(o.used_radar for o in plain[1:])
     assert n_plain == 2 * n_net
     assert n_cached <= n_net + 3  # one new scan per frame, plus one after each break
+
+
+# --- misuse of the streaming API: refused at the call, in one line, the estimator usable ----------
+
+def test_streaming_misuse_is_refused_at_the_call(loaded, clean_seq):
+    import dataclasses as _dc
+
+    from hybrid.errors import DataError, SyncError
+
+    model, cfg = loaded
+    seq = BoreasSequence(clean_seq, cfg.data)
+    calib = seq.calib
+    scans = [seq.load_radar(0)]
+    sheared = np.eye(4)
+    sheared[0, 1] = 0.2
+    with pytest.raises(DataError, match="rigid transform"):
+        Estimator(None, calib, sheared, model=model, config=cfg)
+    est = Estimator(None, calib, np.eye(4), model=model, config=cfg)
+    scan = scans[0]
+    t_scan = int(seq.radar_stamps_us[0])
+    with pytest.raises(DataError, match="its own stamp"):
+        est.push_radar(t_scan + 10_000_000, scan)
+    reversed_scan = _dc.replace(scan, azimuth_t_us=scan.azimuth_t_us[::-1].copy())
+    with pytest.raises(DataError, match="must increase"):
+        est.push_radar(t_scan, reversed_scan)
+    px = cfg.data.radar_cart_px
+    with pytest.raises(DataError, match=r"expected \[0, 1\]"):
+        est.push_radar(t_scan, np.full((px, px), 1e6, dtype=np.float32))
+    est.flush()
+    with pytest.raises(SyncError, match="ended by flush"):
+        est.push_imu(t_scan, np.zeros(3), np.array([0.0, 0.0, 9.81]))
+    est.reset()  # and usable again
+    assert est.push_imu(t_scan, np.zeros(3), np.array([0.0, 0.0, 9.81])) == []

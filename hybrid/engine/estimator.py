@@ -56,10 +56,10 @@ from hybrid.engine.assembly import FrameAssembler, Interval, has_imu_gap, imu_sa
 from hybrid.engine.estimate import PoseEstimate
 from hybrid.engine.front_end import FrontEnd, FrontEndOutput, RecordedFrontEnd
 from hybrid.engine.graph_step import GraphStep, StateInput
-from hybrid.engine.messages import check_camera, check_pose, check_stamp, check_vector
+from hybrid.engine.messages import check_camera, check_pose, check_scan_stamps, check_stamp, check_vector
 from hybrid.engine.network_step import NetworkOutput, NetworkStep
 from hybrid.engine.smoothing import pose_frame_extrinsic
-from hybrid.errors import ConfigError, DataError, GraphError, HybridError
+from hybrid.errors import ConfigError, DataError, GraphError, HybridError, SyncError
 
 log = logging.getLogger(__name__)
 
@@ -168,6 +168,15 @@ class Estimator:
         self.front_end.reset()
         self._camera_out = False
         self._imu_gap_out = False
+        self._flushed = False
+
+    def _check_open(self, sensor: str) -> None:
+        """A stream ended by :meth:`flush` takes no more messages until :meth:`reset` (the
+        frames it dropped cannot be assembled again, and the graph would see a gap it cannot
+        bridge); refused at the call, the estimator stays as it was."""
+        if self._flushed:
+            raise SyncError(f"Estimator.push_{sensor.lower()}: the stream was ended by flush(); call "
+                            "reset() (optionally with a new T_w_b0) to start another")
 
     def reset(self, T_w_b0: Optional[np.ndarray] = None) -> None:
         """Forget everything (buffers, graph, network state) and start again at ``T_w_b0``
@@ -229,6 +238,7 @@ class Estimator:
         Raises:
             SyncError: stamp not after the previous IMU stamp. DataError: wrong shape, NaN/inf.
         """
+        self._check_open("IMU")
         t = check_stamp("IMU", t_us)
         w = check_vector("IMU", t, "omega_b", omega_b, "rad/s", max_abs=MAX_IMU_GYRO_RPS)
         a = check_vector("IMU", t, "acc_b", acc_b, "m/s^2", max_abs=MAX_IMU_ACC_MPS2)
@@ -244,8 +254,9 @@ class Estimator:
         Raises:
             SyncError: stamp not after the previous scan's. DataError: wrong shape/dtype, NaN.
         """
+        self._check_open("radar")
         t = check_stamp("radar", t_us)
-        prepared = self.front_end.prepare_radar(t, scan)  # what the front end reads of it
+        prepared = self.front_end.prepare_radar(t, check_scan_stamps(t, scan))  # what it reads
         self._frames.check_order("radar", t)
         self._frames.add_radar(t, prepared)
         return self._process()
@@ -256,6 +267,7 @@ class Estimator:
         Raises:
             SyncError: stamp not after the previous image's. DataError: wrong shape or dtype.
         """
+        self._check_open("camera")
         t = check_stamp("camera", t_us)
         img = check_camera(t, rgb)
         self._frames.check_order("camera", t)
@@ -271,6 +283,7 @@ class Estimator:
         Raises:
             SyncError: stamp not after the previous fix's. DataError: wrong shape, NaN, sigma <= 0.
         """
+        self._check_open("GNSS")
         t = check_stamp("GNSS", t_us)
         pos = check_vector("GNSS", t, "pos_enu", pos_enu, "m", max_abs=MAX_ABS_POSITION_M)
         sig = np.broadcast_to(np.asarray(sigma_m, dtype=float), (3,)) if np.ndim(sigma_m) == 0 else sigma_m
@@ -293,6 +306,7 @@ class Estimator:
             out = self._process()
         finally:
             self._frames.flushing = False
+            self._flushed = True
         pending = self._frames.pending
         if pending:
             log.warning("flush: %d radar frame(s) from t=%d us without IMU up to their end dropped",

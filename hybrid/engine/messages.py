@@ -45,11 +45,23 @@ def check_vector(sensor: str, t_us: int, name: str, value: Any, unit: str, n: in
     return a
 
 
+RIGID_TOL = 1e-6  # |R^T R - I| and |det R - 1| a rigid transform may carry from float rounding
+MAX_SCAN_STAMP_OFFSET_US = 1_000_000  # a scan's azimuths lie within its one revolution of t_us
+
+
 def check_pose(T: Any) -> np.ndarray:
-    """``T`` as a finite ``(4, 4)`` float pose (the first body pose ``T_w_b0``)."""
+    """``T`` as a finite rigid ``(4, 4)`` pose (the first body pose ``T_w_b0``): orthonormal
+    rotation with determinant +1, last row ``0 0 0 1``. A scaled or sheared matrix would only
+    fail at the first frame, inside the graph."""
     T = np.asarray(T, dtype=float)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise DataError(f"Estimator: T_w_b0 must be a finite (4, 4) pose, got shape {T.shape}")
+    R = T[:3, :3]
+    ortho = float(np.max(np.abs(R.T @ R - np.eye(3))))
+    if ortho > RIGID_TOL or abs(np.linalg.det(R) - 1.0) > RIGID_TOL or np.any(T[3] != (0, 0, 0, 1)):
+        raise DataError(f"Estimator: T_w_b0 must be a rigid transform (orthonormal rotation, det +1, "
+                        f"last row 0 0 0 1), found |R^T R - I| = {ortho:.2e}, det = "
+                        f"{np.linalg.det(R):.4f}, last row {T[3].tolist()}")
     return T
 
 
@@ -62,7 +74,32 @@ def check_cartesian_radar(t_us: int, scan: Any, px: int) -> np.ndarray:
     if not np.all(np.isfinite(img)):
         raise DataError(f"radar scan at t={t_us} us: cartesian image holds NaN/inf values "
                         "(expected finite power in [0, 1])")
+    lo, hi = float(img.min()), float(img.max())
+    if lo < 0.0 or hi > 1.0:
+        raise DataError(f"radar scan at t={t_us} us: cartesian power spans [{lo:.6g}, {hi:.6g}], "
+                        "expected [0, 1] (power / 255, as the reader converts it)")
     return img
+
+
+def check_scan_stamps(t_us: int, scan: Any) -> Any:
+    """A polar ``RadarScan`` whose stamps belong to the message stamp ``t_us``: its own stamp and
+    every azimuth's (increasing: RadarScan checks that) within :data:`MAX_SCAN_STAMP_OFFSET_US`
+    of ``t_us``, increasing along the scan, since the engine places every azimuth by its own
+    stamp."""
+    from hybrid.data.radar import RadarScan
+
+    if isinstance(scan, RadarScan):
+        az = np.asarray(scan.azimuth_t_us, dtype=np.int64)
+        if az.size > 1 and not np.all(np.diff(az) > 0):
+            k = int(np.argmin(np.diff(az)))
+            raise DataError(f"radar scan at t={t_us} us: azimuth stamps must increase along the "
+                            f"scan, azimuth {k + 1} is stamped {int(az[k + 1])} us after {int(az[k])} us")
+        far = int(np.max(np.abs(az - int(t_us)))) if az.size else 0
+        if far > MAX_SCAN_STAMP_OFFSET_US or abs(int(scan.t_us) - int(t_us)) > MAX_SCAN_STAMP_OFFSET_US:
+            raise DataError(f"radar scan at t={t_us} us: its own stamp is {int(scan.t_us)} us and its "
+                            f"azimuths lie up to {far / 1e6:.3f} s away (expected the message stamp "
+                            f"and azimuths within one revolution)")
+    return scan
 
 
 def cartesian_radar(t_us: int, scan: Any, px: int, res_m: float) -> np.ndarray:
