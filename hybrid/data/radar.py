@@ -244,6 +244,23 @@ def _azimuth_map(encoder_bytes: bytes, cart_px: int, cart_res_m: float, num_bins
     return row_f, order
 
 
+def _remap_polar(power: np.ndarray, valid: np.ndarray, range_res_m: float, bin_f: np.ndarray,
+                 row_f: np.ndarray, zero_min_range: bool) -> np.ndarray:
+    """Sample the polar power table ``(A, B)`` uint8 (rows by angle; invalid rows zero) at the
+    fractional ``(bin_f, row_f)`` of each output pixel: [0, 1] float32. A row A, a copy of row
+    0, closes the turn so that pixels between the last azimuth and the first interpolate."""
+    num_az, used_bins = power.shape
+    polar = np.empty((num_az + 1, used_bins), dtype=np.float32)
+    np.multiply(power, np.float32(1.0 / 255.0), out=polar[:num_az])
+    if not np.all(valid):
+        polar[:num_az][~valid] = 0.0
+    if zero_min_range:
+        polar[:, : int(round(RADAR_MIN_RANGE_M / range_res_m))] = 0.0
+    polar[num_az] = polar[0]
+    return cv2.remap(polar, bin_f, row_f, interpolation=cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+
+
 def polar_to_cartesian(scan: RadarScan, cart_px: int, cart_res_m: float,
                        zero_min_range: bool = True) -> np.ndarray:
     """Project a polar scan to the cartesian radar image of ARCHITECTURE.md.
@@ -268,15 +285,7 @@ def polar_to_cartesian(scan: RadarScan, cart_px: int, cart_res_m: float,
     power, valid = scan.power[:, :used_bins], scan.valid
     if order is not None:  # encoder not increasing through the sweep: sort rows by angle
         power, valid = power[order], valid[order]
-    polar = np.empty((num_az + 1, used_bins), dtype=np.float32)
-    np.multiply(power, np.float32(1.0 / 255.0), out=polar[:num_az])
-    if not np.all(valid):
-        polar[:num_az][~valid] = 0.0
-    if zero_min_range:
-        polar[:, : int(round(RADAR_MIN_RANGE_M / scan.range_res_m))] = 0.0
-    polar[num_az] = polar[0]
-    return cv2.remap(polar, bin_f, row_f, interpolation=cv2.INTER_LINEAR,
-                     borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    return _remap_polar(power, valid, float(scan.range_res_m), bin_f, row_f, zero_min_range)
 
 
 def polar_to_cartesian_deskewed(scan: RadarScan, cart_px: int, cart_res_m: float,
@@ -341,12 +350,4 @@ def polar_to_cartesian_deskewed(scan: RadarScan, cart_px: int, cart_res_m: float
     bin_f[bin_f > num_bins - 1] = -1.0
     used_bins = min(num_bins, int(np.ceil(float(bin_f.max()))) + 2)
     power, valid = scan.power[order, :used_bins], scan.valid[order]
-    polar = np.empty((num_az + 1, used_bins), dtype=np.float32)
-    np.multiply(power, np.float32(1.0 / 255.0), out=polar[:num_az])
-    if not np.all(valid):
-        polar[:num_az][~valid] = 0.0
-    if zero_min_range:
-        polar[:, : int(round(RADAR_MIN_RANGE_M / scan.range_res_m))] = 0.0
-    polar[num_az] = polar[0]
-    return cv2.remap(polar, bin_f, row_f, interpolation=cv2.INTER_LINEAR,
-                     borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    return _remap_polar(power, valid, float(scan.range_res_m), bin_f, row_f, zero_min_range)
