@@ -211,6 +211,15 @@ def common_width(root: Path, paths: list[Path]) -> int:
     return width
 
 
+
+def header_width_mismatch(root: Path, paths: list[Path], layout: str, bins: int) -> str | None:
+    """None when every PNG is the header plus ``bins`` columns wide, else what was found."""
+    width = common_width(root, paths)
+    if width != RADAR_META_COLS + bins:
+        return (f"{paths[0].name} is {width} columns wide, {layout} has {RADAR_META_COLS + bins} "
+                f"({RADAR_META_COLS} header + {bins} bins)")
+    return None
+
 def check_stamps_increasing(stamps_us: np.ndarray, names: list[str], where: Path) -> None:
     """SyncError naming the first scan whose stamp does not follow the previous one."""
     steps = np.diff(stamps_us)

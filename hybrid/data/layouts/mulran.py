@@ -12,11 +12,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hybrid.constants import RADAR_META_COLS
 from hybrid.data.layouts.base import (
     RadarRecording,
     check_stamps_increasing,
-    common_width,
+    header_width_mismatch,
     decode_header_rows,
     header_scan_stamps,
     header_stamp_unit,
@@ -46,10 +45,9 @@ def probe(root: Path) -> str | None:
     paths = list_pngs(folder)
     if not paths:
         return f"no polar PNGs in {folder}"
-    width = common_width(root, paths)
-    if width != RADAR_META_COLS + BINS:
-        return (f"{paths[0].name} is {width} columns wide, MulRan has {RADAR_META_COLS + BINS} "
-                f"({RADAR_META_COLS} header + {BINS} bins)")
+    mismatch = header_width_mismatch(root, paths, "MulRan", BINS)
+    if mismatch:
+        return mismatch
     unit = header_stamp_unit(read_header_stamps(paths[0]))
     if unit != "ns":
         return f"{paths[0].name}: header stamps are {unit or 'neither µs nor ns'}, MulRan has ns"

@@ -21,11 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from hybrid.constants import RADAR_META_COLS
 from hybrid.data.layouts.base import (
     RadarRecording,
     check_stamps_increasing,
-    common_width,
+    header_width_mismatch,
     decode_header_rows,
     list_pngs,
     make_scan,
@@ -50,10 +49,9 @@ def probe(root: Path) -> str | None:
     paths = list_pngs(root / "radar")
     if not paths:
         return f"no PNGs in {root / 'radar'}"
-    width = common_width(root, paths)
-    if width != RADAR_META_COLS + BINS:
-        return (f"{paths[0].name} is {width} columns wide, Oxford has {RADAR_META_COLS + BINS} "
-                f"({RADAR_META_COLS} header + {BINS} bins)")
+    mismatch = header_width_mismatch(root, paths, "Oxford", BINS)
+    if mismatch:
+        return mismatch
     return None
 
 
