@@ -47,7 +47,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
-from network.radar_correlation import MIN_RANGE_M, foreground, parabola_peak, ring_window, rotate_image
+from network.radar_correlation import foreground, parabola_peak, ring_window, rotate_image
 from network.shapes import check_shape
 
 N_ANGLES = 720  # polar bins over [0, pi) (the magnitude of a real image's spectrum is symmetric)
@@ -132,14 +132,6 @@ def spectral_rotation(scan_k: torch.Tensor, scan_k1: torch.Tensor, yaw_ref: torc
         delta = shift * (math.pi / N_ANGLES)
         yaw = ref + delta
     return RotationFit(yaw.reshape(lead).to(scan_k.dtype), peak.reshape(lead).to(scan_k.dtype))
-
-
-def model_rotation(radar_px: int, radar_res_m: float, radar_max_range_m: float, scan_k: torch.Tensor,
-                   scan_k1: torch.Tensor, yaw_ref: torch.Tensor) -> RotationFit:
-    """:func:`spectral_rotation` over the ring the correlation uses (``MIN_RANGE_M`` to
-    ``radar_max_range_m``; 0: half the image side)."""
-    max_range_m = radar_max_range_m or 0.5 * radar_px * radar_res_m
-    return spectral_rotation(scan_k, scan_k1, yaw_ref, radar_res_m, MIN_RANGE_M, max_range_m)
 
 
 YAW_MIN_RANGE_M = 15.0  # near returns turn by a pixel only at large angles; from 15 m the yaw is sharper

@@ -135,12 +135,8 @@ class _Model:
         """Cache key: the network's weights and the settings that shape its input/output."""
         if self._source is None:
             cfg = config_to_dict(self.cfg)
-            network = dict(cfg["model"])
-            if network.get("covariance_sigma_scale") == [1.0] * 6:
-                # uncalibrated: the key of the outputs cached before the setting existed
-                network.pop("covariance_sigma_scale")
             settings = {"model": self.spec if self.model is None else None, "data": cfg["data"],
-                        "network": network, "engine": "replay"}
+                        "network": cfg["model"], "engine": "replay"}
             if self.model is None and self.name in REGISTRY:
                 # a classical front end's code (its fixed sigmas included) shapes its outputs
                 module = importlib.import_module(REGISTRY[self.name])
