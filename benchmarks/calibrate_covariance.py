@@ -36,14 +36,14 @@ sys.path.insert(0, str(ROOT))
 
 from hybrid.data.sequence import BoreasSequence, find_sequences  # noqa: E402
 from hybrid.errors import HybridError  # noqa: E402
-from hybrid.pipeline.evaluate import _Model  # noqa: E402  (the front end as hybrid evaluate runs it)
+from hybrid.pipeline.evaluate import EvaluatedModel  # noqa: E402
 
 AXES = ("x", "y", "z", "roll", "pitch", "yaw")
 CHI2_1_MEDIAN = 0.4549
 MAX_RHO = 0.9  # beyond this the inflation says more about a bias than about noise
 
 
-def frame_errors(model: _Model, paths: list[Path], cache: Path | None) -> list[tuple[np.ndarray, np.ndarray]]:
+def frame_errors(model: EvaluatedModel, paths: list[Path], cache: Path | None) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per drive: errors (N, 6) and predicted sigmas (N, 6), network order, angles wrapped."""
     out = []
     for p in paths:
@@ -110,7 +110,7 @@ def main() -> int:
         paths = find_sequences(root)
         if not paths:
             raise HybridError(f"{root}: no sequences")
-        model = _Model(str(args.checkpoint), (), None, "cpu", train_dir=args.data / "train")
+        model = EvaluatedModel(str(args.checkpoint), (), None, "cpu", train_dir=args.data / "train")
         if any(v != 1.0 for v in model.cfg.model.covariance_sigma_scale):
             raise HybridError(f"{args.checkpoint}: already calibrated (model.covariance_sigma_scale = "
                               f"{list(model.cfg.model.covariance_sigma_scale)}); calibrate the uncalibrated one")

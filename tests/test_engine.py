@@ -272,13 +272,13 @@ def test_networks_and_baselines_share_the_checkpoints_graph(tmp_path, caplog):
     graph settings, and the log names the fields that differ from its own."""
     import dataclasses
 
-    from hybrid.pipeline.evaluate import _Model, shared_graph
+    from hybrid.pipeline.evaluate import EvaluatedModel, shared_graph
 
     cfg = tiny_config()
     cfg = dataclasses.replace(cfg, graph=dataclasses.replace(cfg.graph, learned_cov_scale=7.0))
     ckpt = save_checkpoint(tmp_path / "net.pt", config=cfg, model_state=RaciNet(cfg.model).state_dict(),
                            epoch=0, loss_weights=torch.zeros(6))
-    models = [_Model("baseline:radar-icp", (), None, "cpu"), _Model(str(ckpt), (), None, "cpu")]
+    models = [EvaluatedModel("baseline:radar-icp", (), None, "cpu"), EvaluatedModel(str(ckpt), (), None, "cpu")]
     assert models[0].cfg.graph.learned_cov_scale != 7.0  # the packaged default
     with caplog.at_level("WARNING", logger="hybrid"):
         graph, source = shared_graph(models)
@@ -287,8 +287,8 @@ def test_networks_and_baselines_share_the_checkpoints_graph(tmp_path, caplog):
     line = [r.getMessage() for r in caplog.records if "graph settings differ" in r.getMessage()]
     assert len(line) == 1 and "baseline:radar-icp" in line[0] and "learned_cov_scale" in line[0]
     # --set wins over the checkpoint for every model
-    models = [_Model(str(ckpt), ("graph.learned_cov_scale=2",), None, "cpu"),
-              _Model("baseline:radar-icp", ("graph.learned_cov_scale=2",), None, "cpu")]
+    models = [EvaluatedModel(str(ckpt), ("graph.learned_cov_scale=2",), None, "cpu"),
+              EvaluatedModel("baseline:radar-icp", ("graph.learned_cov_scale=2",), None, "cpu")]
     assert shared_graph(models)[0].learned_cov_scale == 2.0
 
 

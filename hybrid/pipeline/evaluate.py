@@ -77,7 +77,7 @@ def mean_motion(train_dir: Path, cfg: Config) -> tuple[np.ndarray, np.ndarray]:
     return targets.mean(0), targets.std(0)
 
 
-def shared_graph(models: list["_Model"]):
+def shared_graph(models: list["EvaluatedModel"]):
     """One graph config for every model of an evaluation: the first network's (its checkpoint's
     recommended settings < ``--config`` < ``--set``), else the baselines' (packaged defaults <
     ``--config`` < ``--set``). A model whose own settings differ is told so on the log (one line
@@ -95,7 +95,7 @@ def shared_graph(models: list["_Model"]):
     return graph, first.spec
 
 
-class _Model:
+class EvaluatedModel:
     """A model to evaluate: a front end (a checkpoint, or a classical one by name, e.g.
     ``baseline:radar-icp``: :func:`hybrid.front_ends.resolve_front_end`), run through the
     engine as run-sequence runs it, or one of the references ``baseline:mean-motion`` /
@@ -184,14 +184,14 @@ class _Model:
                                front_end=self.choice.make(seq.calib)).rel
 
 
-def evaluate_sequence(model: _Model, seq_path: Path, use_gnss: bool, mode: str = "batch",
+def evaluate_sequence(model: EvaluatedModel, seq_path: Path, use_gnss: bool, mode: str = "batch",
                       plot_dir: Path | None = None, cache_dir: Path | None = None,
                       open_loop_only: bool = False, initial_pose: str | None = None,
                       traj_dir: Path | None = None) -> dict[str, Any]:
     """Metrics of one model on one sequence for each trajectory kind
     (:meth:`hybrid.metrics.OdometryResult.to_dict`); with ``plot_dir``, also
     ``<sequence>_trajectories.png`` and (network models) ``<sequence>_masks.png`` there; with
-    ``cache_dir``, the relative poses are cached there (see :meth:`_Model.cached_relative_poses`);
+    ``cache_dir``, the relative poses are cached there (see :meth:`EvaluatedModel.cached_relative_poses`);
     with ``open_loop_only``, no smoothing (the open-loop row only); with ``traj_dir``, each
     trajectory's files there (:meth:`~hybrid.metrics.OdometryResult.write_trajectories`)."""
     seq = BoreasSequence(seq_path, model.cfg.data)
@@ -456,7 +456,7 @@ def evaluate(checkpoints: list[str | Path], data_dir: str | Path, out_dir: str |
     out_root = check_output_dir(out_dir)
 
     # Every checkpoint loads and every sequence's tables are checked before any network runs.
-    models = [_Model(str(spec), overrides, config_path, dev, train_dir=data_dir / "train")
+    models = [EvaluatedModel(str(spec), overrides, config_path, dev, train_dir=data_dir / "train")
               for spec in checkpoints]
     for model in models:
         for p in seqs:

@@ -53,7 +53,7 @@ def compute(root: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     from hybrid.engine.replay import estimate_sequence
     from hybrid.engine.smoothing import GnssOptions
     from hybrid.evaluation import smooth
-    from hybrid.pipeline.evaluate import _Model, evaluate_sequence
+    from hybrid.pipeline.evaluate import EvaluatedModel, evaluate_sequence
     from hybrid.pipeline.run_sequence import run_sequence
 
     torch.set_num_threads(1)
@@ -72,7 +72,7 @@ def compute(root: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         summary = run_sequence(seq_dir, ckpt, root / f"out_{mode}", mode=mode, use_gnss=True,
                                progress=False)
         metrics[f"run_sequence_{mode}"] = summary.metrics
-    ev_model = _Model(str(ckpt), (), None, "cpu")
+    ev_model = EvaluatedModel(str(ckpt), (), None, "cpu")
     rel = ev_model.relative_poses(seq)
     arrays["evaluate/rel_pose"], arrays["evaluate/rel_cov"] = rel.pose, rel.cov
     plain = smooth(seq, rel, cfg.data, cfg.graph, "batch")

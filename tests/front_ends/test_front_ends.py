@@ -94,10 +94,10 @@ def test_evaluate_radar_icp_through_the_engine_equals_the_scan_pairs(network_run
     from hybrid.data.frames import build_frames
     from hybrid.data.sequence import BoreasSequence
     from hybrid.geometry import pose_to_vec
-    from hybrid.pipeline.evaluate import _Model
+    from hybrid.pipeline.evaluate import EvaluatedModel
 
     seq_dir, _ = network_run
-    model = _Model("baseline:radar-icp", (), None, "cpu")
+    model = EvaluatedModel("baseline:radar-icp", (), None, "cpu")
     seq = BoreasSequence(seq_dir, model.cfg.data)
     rel = model.relative_poses(seq)
     frames = build_frames(seq, model.cfg.data)
