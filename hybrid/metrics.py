@@ -61,6 +61,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from hybrid.constants import KITTI_LENGTHS_M
+from hybrid.data.fileio import as_path
 from hybrid.data.calib import check_rigid, read_calibration, read_matrix
 from hybrid.data.poses import read_pose_csv
 from hybrid.errors import DataError, SyncError
@@ -411,7 +412,7 @@ def consistency(errors: np.ndarray, covs: np.ndarray) -> dict[str, float]:
 
 def ground_truth_files(sequence_dir: str | Path, protocol: Protocol | str | int) -> list[Path]:
     """The pose files the protocol's ground truth is read from (some may be missing)."""
-    seq, protocol = Path(sequence_dir), as_protocol(protocol)
+    seq, protocol = as_path(sequence_dir), as_protocol(protocol)
     if protocol is Protocol.RADAR_2D:
         return [seq / "applanix/radar_poses.csv"]
     return [seq / "applanix/lidar_poses.csv", seq / "calib/T_applanix_lidar.txt",
@@ -421,7 +422,7 @@ def ground_truth_files(sequence_dir: str | Path, protocol: Protocol | str | int)
 def has_ground_truth(sequence_dir: str | Path, protocol: Protocol | str | int) -> bool:
     """Whether the sequence folder holds the protocol's ground truth."""
     if as_protocol(protocol) is Protocol.APPLANIX_3D:
-        seq = Path(sequence_dir)
+        seq = as_path(sequence_dir)
         return (seq / "applanix/lidar_poses.csv").is_file() or (seq / "applanix/radar_poses.csv").is_file()
     return all(f.is_file() for f in ground_truth_files(sequence_dir, protocol))
 
@@ -441,7 +442,7 @@ def load_ground_truth(sequence_dir: str | Path,
     Raises:
         DataError: missing pose files (and the errors of the pose/calibration readers).
     """
-    seq, protocol = Path(sequence_dir), as_protocol(protocol)
+    seq, protocol = as_path(sequence_dir), as_protocol(protocol)
     lidar_csv, radar_csv = seq / "applanix/lidar_poses.csv", seq / "applanix/radar_poses.csv"
     camera_csv = seq / "applanix/camera_poses.csv"
     if protocol is Protocol.RADAR_2D:

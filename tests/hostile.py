@@ -157,7 +157,7 @@ def bag_with_corrupt_radar(src: Path, dst: Path, index: int = 3) -> int:
     """A copy of bag ``src`` whose radar message ``index`` lost half its bytes; returns the
     message's stamp [µs]."""
     from hybrid.ros import messages as m
-    from hybrid.ros.bag import _BagReader, _BagWriter
+    from hybrid.ros.bag import BagReader as _BagReader, BagWriter as _BagWriter
     from hybrid.ros.config import RosConfig
 
     radar_topic, stamp, k = RosConfig().radar_topic, -1, 0

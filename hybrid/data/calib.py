@@ -53,6 +53,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hybrid.data.fileio import as_path
 from hybrid.data.poses import PoseTable, read_pose_csv, write_text_atomic
 from hybrid.errors import CalibrationError
 from hybrid.geometry import inverse, make_pose, orthonormalize
@@ -122,7 +123,7 @@ def read_matrix(path: str | Path, shape: tuple[int, int] | None = (4, 4)) -> np.
         CalibrationError: missing/unreadable file, non-numeric or non-finite entry (names the
             1-based line), ragged rows, or a shape other than ``shape``.
     """
-    path = Path(path)
+    path = as_path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError as err:
@@ -311,7 +312,7 @@ def read_calibration(calib_dir: str | Path) -> Calibration:
         CalibrationError: missing folder or required file, wrong shape, non-numeric entry,
             non-rigid transform; the message names the file.
     """
-    calib_dir = Path(calib_dir)
+    calib_dir = as_path(calib_dir)
     if not calib_dir.is_dir():
         raise CalibrationError(f"{calib_dir}: calibration folder not found")
     values: dict[str, np.ndarray | None] = {}

@@ -294,3 +294,55 @@ def check_value_range(path: str | Path, values: np.ndarray, columns: dict[str, i
             r = int(np.argmax(bad))
             raise DataError(f"{_where(Path(path), r)}: {sensor} {name} = {values[r, c]:.6g} {unit} "
                             f"is outside the plausible range +-{max_abs:.6g} {unit}")
+
+
+# --- text files that travel inside another container -------------------------------------------
+
+class CarriedPath:
+    """A text file carried inside another container (a ROS bag's ``ros.files_topic``), read
+    through the same readers as a file on disk: the few ``Path`` operations they use (``/``,
+    ``parent``, ``name``, ``is_file``, ``is_dir``, ``read_text``). Messages name it
+    ``<container>[<relative path>]``.
+
+    Args:
+        container: what carries the files (the bag's path), for messages.
+        texts: relative POSIX path -> text of every carried file.
+        rel: this path, relative to the container's root ("" for the root).
+    """
+
+    def __init__(self, container: str | Path, texts: dict[str, str], rel: str = "") -> None:
+        self.container, self.texts, self.rel = str(container), texts, rel.strip("/")
+
+    def __truediv__(self, other: str | Path) -> "CarriedPath":
+        rel = f"{self.rel}/{other}" if self.rel else str(other)
+        return CarriedPath(self.container, self.texts, rel)
+
+    @property
+    def parent(self) -> "CarriedPath":
+        return CarriedPath(self.container, self.texts, self.rel.rpartition("/")[0])
+
+    @property
+    def name(self) -> str:
+        return self.rel.rpartition("/")[2]
+
+    def is_file(self) -> bool:
+        return self.rel in self.texts
+
+    def is_dir(self) -> bool:
+        return self.rel == "" or any(k.startswith(self.rel + "/") for k in self.texts)
+
+    def read_text(self, encoding: str = "utf-8") -> str:
+        if self.rel not in self.texts:
+            raise FileNotFoundError(str(self))
+        return self.texts[self.rel]
+
+    def __str__(self) -> str:
+        return f"{self.container}[{self.rel}]"
+
+    def __repr__(self) -> str:
+        return f"CarriedPath({self!s})"
+
+
+def as_path(path: "str | Path | CarriedPath") -> "Path | CarriedPath":
+    """``path`` as the readers use it: a carried file as it is, anything else as a ``Path``."""
+    return path if isinstance(path, CarriedPath) else Path(path)

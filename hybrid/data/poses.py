@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from hybrid.constants import MAX_ABS_POSITION_M, MAX_IMU_GYRO_RPS, MAX_SPEED_MPS
-from hybrid.data.fileio import check_stamp_range, check_value_range
+from hybrid.data.fileio import as_path, check_stamp_range, check_value_range
 from hybrid.data.fileio import write_text_atomic  # noqa: F401  (re-exported)
 from hybrid.errors import DataError, SyncError
 from hybrid.geometry import boreas_angles, boreas_rotation, interpolate_poses, make_pose
@@ -160,7 +160,7 @@ def read_pose_csv(path: str | Path) -> PoseTable:
             non-finite value (message names the file and 1-based line).
         SyncError: duplicate or decreasing stamps (names the line and both stamps).
     """
-    path = Path(path)
+    path = as_path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError as err:

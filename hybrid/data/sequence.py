@@ -75,6 +75,12 @@ def _list_stamped_files(folder: Path, suffix: str) -> tuple[np.ndarray, list[Pat
     return stamps, paths
 
 
+def sequence_weather(name: str, metadata: dict[str, Any]) -> str:
+    """Weather from ``metadata.yaml``, else the known-sequence table, else ``"unknown"``."""
+    value = metadata.get("weather")
+    return str(value) if value is not None else KNOWN_WEATHER.get(name, UNKNOWN_WEATHER)
+
+
 def radar_range_res_m(name: str, metadata: dict[str, Any], override: float | None = None) -> float:
     """Range bin size [m] of a sequence: ``override``, else ``metadata.yaml``'s
     ``radar.range_res_m``, else Boreas's date rule (0.0596 m before 2021-09-21, 0.04381 m from).
@@ -165,10 +171,7 @@ class BoreasSequence:
     @property
     def weather(self) -> str:
         """Weather from ``metadata.yaml``, else the known-sequence table, else ``"unknown"``."""
-        value = self.metadata.get("weather")
-        if value is not None:
-            return str(value)
-        return KNOWN_WEATHER.get(self.name, UNKNOWN_WEATHER)
+        return sequence_weather(self.name, self.metadata)
 
     @functools.cached_property
     def range_res_m(self) -> float:
@@ -264,6 +267,10 @@ class BoreasSequence:
         if not hasattr(self, "_gnss"):
             self._gnss = read_gnss_csv(self.gnss_path)
         return self._gnss
+
+    def close(self) -> None:
+        """Nothing to release: every file is opened for one read (the bag recording has readers
+        to close; the commands close either kind)."""
 
     def validate(self) -> None:
         """Read and check everything but the images now, and decode the first radar scan and

@@ -135,11 +135,10 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     shipped checkpoint. ``initial_pose``: the first body pose
     (:func:`hybrid.engine.initial_pose.initial_pose`: ``identity`` by default, ``gnss``, or 12
     numbers). Without ground truth the trajectories are written in that frame and metrics.json
-    says that no error can be computed. A ROS bag ``sequence`` is read with the effective
-    config's ``ros:`` topics (``calib_dir``: the calibration of a bag that carries none);
+    says that no error can be computed. A ROS bag ``sequence`` is read in place (nothing is
+    written beside it) with the effective config's ``ros:`` topics (``calib_dir``: the calibration of a bag that carries none);
     ``odometry_bag``: the smoothed poses also written there as ``nav_msgs/Odometry``.
     """
-    from hybrid.engine.replay import estimate_sequence
     from hybrid.front_ends import resolve_front_end
 
     if rerun_path is not None:
@@ -147,42 +146,55 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     out_dir = check_output_dir(out_dir)  # nothing is created until there is something to write
     dev = resolve_device(device)
     choice = resolve_front_end(_front_end_spec(front_end, checkpoint), dev, overrides, config_path)
-    cfg, model = choice.cfg, choice.model
-    seq_path = _sequence_path(sequence, out_dir, cfg, calib_dir)
-    seq = BoreasSequence(seq_path, cfg.data)
-    seq.validate()  # every table, the calibration and metadata, before the front end runs
-    if use_gnss:
-        _check_gnss_usable(seq)
+    request = _Request(out_dir, mode, use_gnss, initial_pose, dev, progress, config_path,
+                       None if rerun_path is None else Path(rerun_path), odometry_bag)
+    seq = _open_recording(sequence, out_dir, choice.cfg, calib_dir)
+    try:
+        return _run(seq, choice, request)
+    finally:
+        seq.close()  # a bag's open readers
 
+
+@dataclass(frozen=True)
+class _Request:
+    """What :func:`run_sequence` was asked for, beside the recording and the front end."""
+
+    out_dir: Path
+    mode: str
+    use_gnss: bool
+    initial_pose: str | None
+    device: Any
+    progress: bool
+    config_path: str | Path | None
+    rerun_path: Path | None
+    odometry_bag: str | Path | None
+
+
+def _run(seq, choice, req: _Request) -> RunSummary:
+    """Validate, replay, smooth, evaluate, write and plot one recording (:func:`run_sequence`)."""
+    from hybrid.engine.replay import estimate_sequence
+
+    cfg, model, out_dir = choice.cfg, choice.model, req.out_dir
+    seq.validate()  # every table, the calibration and metadata, before the front end runs
+    if req.use_gnss:
+        _check_gnss_usable(seq)
     # Locked against a second run; a user's file where an output goes stops the run here.
-    with RunOutputs(out_dir, RUN_OUTPUTS, inputs=(config_path, choice.checkpoint),
+    with RunOutputs(out_dir, RUN_OUTPUTS, inputs=(req.config_path, choice.checkpoint),
                     command="run-sequence") as outputs:
-        capture_on = rerun_path is not None and model is not None  # the network's matches
+        capture_on = req.rerun_path is not None and model is not None  # the network's matches
         with viewer.RadarMatchCapture(model) if capture_on else contextlib.nullcontext() as capture:
-            est = estimate_sequence(seq, model, cfg, mode, use_gnss, initial_pose, dev, progress,
-                                    front_end=choice.make(seq.calib))
-        rp = est.replay
-        rel = rp.rel
-        n_frames = len(rel.frames)
+            est = estimate_sequence(seq, model, cfg, req.mode, req.use_gnss, req.initial_pose,
+                                    req.device, req.progress, front_end=choice.make(seq.calib))
+        rel = est.replay.rel
         n_cam_missing = int((rel.flags[:, 0] < 0.5).sum())
         if n_cam_missing and model is not None and cfg.model.use_camera:  # else no camera is read
             log.warning("%s: %d of %d frames without a valid camera pair: the network ran with the "
-                        "camera flagged missing", seq.name, n_cam_missing, n_frames)
-        T_b_r = seq.calib.T_applanix_radar
-        has_gt = seq.has_poses("radar")
+                        "camera flagged missing", seq.name, n_cam_missing, len(rel.frames))
         gt = None
-        if has_gt:
-            gt = ground_truth_trajectory(seq, rp.state_t_us, "radar")
-            est = anchor_to_ground_truth(est, gt.T_world_sensor[0] @ inverse(T_b_r))
-
-        metrics: dict[str, Any] = {
-            "sequence": seq.name, "weather": seq.weather, "front_end": choice.name,
-            "checkpoint": str(choice.checkpoint) if choice.checkpoint is not None else None,
-            "mode": mode, "frames": n_frames,
-            "path_length_m": gt.path_length_m() if gt is not None else est.open_loop.path_length_m(),
-            "network_ms_per_frame": 1e3 * rp.network_seconds / n_frames,
-            "ground_truth": has_gt,
-        }
+        if seq.has_poses("radar"):
+            gt = ground_truth_trajectory(seq, est.replay.state_t_us, "radar")
+            est = anchor_to_ground_truth(est, gt.T_world_sensor[0] @ inverse(seq.calib.T_applanix_radar))
+        metrics = _run_metrics(seq, est, gt, choice, req.mode)
         for folder in (out_dir, out_dir / "trajectories", out_dir / "plots"):  # a killed run's temps
             remove_stale_temps(folder)
         files = _write_results(outputs.stage, seq, est, cfg, gt, metrics)
@@ -190,21 +202,33 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
         files += _plot_run(outputs.stage / "plots", seq, est, gt, metrics, shown)
         files = [outputs.final(f) for f in files]
         outputs.commit()
-    if gt is not None:
-        body, length = format_comparison(metrics), gt.path_length_m()
-    else:
-        body, length = NO_GT, est.open_loop.path_length_m()
-    if rerun_path is not None:
-        files.append(viewer.write_recording(rerun_path, *viewer.records_from_run(
+    if req.rerun_path is not None:
+        files.append(viewer.write_recording(req.rerun_path, *viewer.records_from_run(
             seq, rel.frames, cfg.data, shown, capture, est.runs["smoothed"].result), title=seq.name))
-    if odometry_bag is not None:
+    if req.odometry_bag is not None:
         from hybrid.ros.bag import write_run_odometry
 
-        n = write_run_odometry(out_dir, seq.calib, odometry_bag, cfg.ros)
-        log.info("%d smoothed poses written to %s", n, odometry_bag)
-    table = (f"{seq.name} ({seq.weather}), {n_frames} frames, {length:.0f} m, mode {mode}\n\n"
+        n = write_run_odometry(out_dir, seq.calib, req.odometry_bag, cfg.ros)
+        log.info("%d smoothed poses written to %s", n, req.odometry_bag)
+    body, length = ((format_comparison(metrics), gt.path_length_m()) if gt is not None
+                    else (NO_GT, est.open_loop.path_length_m()))
+    table = (f"{seq.name} ({seq.weather}), {len(rel.frames)} frames, {length:.0f} m, mode {req.mode}\n\n"
              + body + f"\n\nwritten to {out_dir}")
     return RunSummary(metrics=metrics, table=table, out_dir=out_dir, files=files)
+
+
+def _run_metrics(seq, est, gt, choice, mode: str) -> dict[str, Any]:
+    """The run's own record in metrics.json (each trajectory's result is added beside it)."""
+    rp = est.replay
+    n_frames = len(rp.rel.frames)
+    return {
+        "sequence": seq.name, "weather": seq.weather, "front_end": choice.name,
+        "checkpoint": str(choice.checkpoint) if choice.checkpoint is not None else None,
+        "mode": mode, "frames": n_frames,
+        "path_length_m": gt.path_length_m() if gt is not None else est.open_loop.path_length_m(),
+        "network_ms_per_frame": 1e3 * rp.network_seconds / n_frames,
+        "ground_truth": gt is not None,
+    }
 
 
 def _front_end_spec(front_end: str | Path | None, checkpoint: str | Path | None) -> str | Path:
@@ -222,21 +246,19 @@ def _front_end_spec(front_end: str | Path | None, checkpoint: str | Path | None)
     return spec
 
 
-def _sequence_path(sequence: str | Path | None, out_dir: Path, cfg, calib_dir) -> Path:
-    """The sequence folder: the given one, the default drive (simulated once), or a bag's
-    messages written as a folder under ``OUT/sequence`` (:func:`hybrid.ros.bag.import_bag`, the
-    topics of ``cfg.ros``)."""
+def _open_recording(sequence: str | Path | None, out_dir: Path, cfg, calib_dir):
+    """The recording: the given sequence folder, the default drive (simulated once), or a ROS
+    bag read in place (:class:`hybrid.ros.bag.BagRecording`, the topics of ``cfg.ros``;
+    ``calib_dir``: the calibration of a bag that carries none)."""
     if sequence is None:
-        return default_sequence(out_dir)
-    from hybrid.ros.bag import import_bag, is_bag
+        return BoreasSequence(default_sequence(out_dir), cfg.data)
+    from hybrid.ros.bag import BagRecording, is_bag
 
     if not is_bag(sequence):
         if calib_dir is not None:
             log.warning("--calib applies to bag input only; %s is read with its own calib/", sequence)
-        return Path(sequence)
-    seq = import_bag(sequence, out_dir / "sequence", cfg.ros, calib_dir=calib_dir, overwrite=True)
-    log.info("bag %s read into %s", sequence, seq)
-    return seq
+        return BoreasSequence(sequence, cfg.data)
+    return BagRecording(sequence, cfg.ros, cfg.data, calib_dir=calib_dir)
 
 
 def _stats(name: str, est, cfg, gt, n_frames: int, T_b_r: np.ndarray) -> dict[str, Any]:

@@ -1,4 +1,6 @@
-"""A Boreas folder as sensor messages in time order (what a live system would receive).
+"""A recording as sensor messages in time order (what a live system would receive): a Boreas
+folder (:class:`hybrid.data.sequence.BoreasSequence`) or a bag read in place
+(:class:`hybrid.ros.bag.BagRecording`), which share the reader interface used here.
 
 Every IMU sample (body frame), GNSS fix, radar scan and camera image of the sequence, in time
 order; ties: IMU, GNSS, radar, camera. Scans and images are decoded one at a time as the

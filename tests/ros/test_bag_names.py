@@ -49,6 +49,7 @@ def test_bag_name_cannot_reach_outside_the_output(sequence, tmp_path, kind):
 
 
 def test_corrupt_radar_message_is_skipped_naming_bag_and_stamp(sequence, tmp_path, tiny_checkpoint):
+    import json
     import os
     import subprocess
     import sys
@@ -64,5 +65,9 @@ def test_corrupt_radar_message_is_skipped_naming_bag_and_stamp(sequence, tmp_pat
     assert proc.returncode == 0, proc.stderr
     skipped = [ln for ln in proc.stderr.splitlines() if "unusable, skipped" in ln]
     assert len(skipped) == 1 and str(bad) in skipped[0] and f"{stamp} µs" in skipped[0], proc.stderr
-    imported = next((tmp_path / "out" / "sequence").iterdir())
-    assert len(list((imported / "radar").glob("*.png"))) == len(list((sequence / "radar").glob("*.png"))) - 1
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    n_scans = len(list((sequence / "radar").glob("*.png")))
+    # the lost scan leaves a radar gap (> data.max_gap_radar_s) that the IMU bridges: its two
+    # frames are gone
+    assert metrics["frames"] == n_scans - 3
+    assert not (tmp_path / "out" / "sequence").exists()  # the bag is read in place

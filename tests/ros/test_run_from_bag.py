@@ -1,5 +1,6 @@
-"""``hybrid run-sequence BAG`` gives the same estimate as the folder the bag was exported from,
-and ``--odometry-bag`` writes that estimate as nav_msgs/Odometry."""
+"""``hybrid run-sequence BAG`` reads the bag in place and gives the same estimate and metrics as
+the folder the bag was exported from; ``--odometry-bag`` writes that estimate as
+nav_msgs/Odometry."""
 from __future__ import annotations
 
 import json
@@ -42,6 +43,10 @@ def test_run_sequence_from_a_bag_equals_the_folder(sequence, tmp_path):
                  "--device", "cpu"]) == 0
     assert main(["-q", "run-sequence", str(bag), "--out", str(tmp_path / "bag"), "--device", "cpu",
                  "--odometry-bag", str(tmp_path / "odom.bag")]) == 0
+    # the bag is read in place: the two runs write the same files, nothing is written beside the bag
+    tree = lambda d: sorted(p.relative_to(d) for p in d.rglob("*"))  # noqa: E731
+    assert tree(tmp_path / "folder") == tree(tmp_path / "bag")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bag", "drive_mcap", "folder", "odom.bag"]
     folder_traj, bag_traj = tmp_path / "folder" / "trajectories", tmp_path / "bag" / "trajectories"
     names = sorted(p.relative_to(folder_traj) for p in folder_traj.rglob("*") if p.is_file())
     assert names and names == sorted(p.relative_to(bag_traj) for p in bag_traj.rglob("*") if p.is_file())
