@@ -50,6 +50,21 @@ def _bag_calibration(bag: Path, carried: CarriedPath, calib_dir: str | Path | No
     return read_calibration(carried / "calib")
 
 
+def imu_body(rows_by_frame: dict[str, list], ros: RosConfig, data: DataConfig, calib: Calibration,
+             where: str) -> ImuData:
+    """The IMU messages ``(t_us, omega, acc)`` of each frame id as body-frame samples, checked as
+    a folder's IMU file is (:func:`hybrid.data.plausibility.check_imu_plausible`). Messages in
+    both frames: ``data.imu_file`` picks which."""
+    raw = ros.imu_frame_id in rows_by_frame and (data.imu_file is ImuFile.IMU_RAW
+                                                 or ros.body_frame_id not in rows_by_frame)
+    rows = sorted(rows_by_frame[ros.imu_frame_id if raw else ros.body_frame_id], key=lambda r: r[0])
+    samples = ImuData(np.array([r[0] for r in rows], np.int64), np.stack([r[1] for r in rows]),
+                      np.stack([r[2] for r in rows]), ImuFrame.IMU if raw else ImuFrame.APPLANIX, True)
+    body = to_body(samples, calib)
+    check_imu_plausible(body, where)  # units, frame, gravity: refused in one line
+    return body
+
+
 class _Cursor:
     """Messages of one topic read forward from the bag; index ``k`` is the ``k``-th message kept
     by ``keep`` (restarted from the beginning when an earlier one is asked for)."""
@@ -157,13 +172,8 @@ class BagRecording:
             raise DataError(f"{self.path}: no messages on the IMU topic {ros.imu_topic}")
         self.radar_stamps_us = self._increasing(radar, ros.radar_topic)
         self.camera_stamps_us = self._increasing(camera, ros.camera_topic)
-        raw = ros.imu_frame_id in imu and (self.cfg.imu_file is ImuFile.IMU_RAW or ros.body_frame_id not in imu)
-        rows = sorted(imu[ros.imu_frame_id if raw else ros.body_frame_id], key=lambda r: r[0])
-        data = ImuData(np.array([r[0] for r in rows], np.int64), np.stack([r[1] for r in rows]),
-                       np.stack([r[2] for r in rows]), ImuFrame.IMU if raw else ImuFrame.APPLANIX, True)
         self.imu_path = f"{self.path} ({ros.imu_topic})"
-        self._imu_body = to_body(data, self.calib)
-        check_imu_plausible(self._imu_body, self.imu_path)
+        self._imu_body = imu_body(imu, ros, self.cfg, self.calib, self.imu_path)
         self._gnss = None
         if gnss:
             gnss.sort(key=lambda g: g[0])
@@ -272,7 +282,8 @@ class BagSource:
     else the carried ``metadata.yaml``, else the Boreas date rule on the bag's name).
 
     Raises:
-        DataError: as :class:`BagRecording`; no calibration.
+        DataError: as :class:`BagRecording`; no calibration; implausible IMU samples (checked on
+            the whole IMU topic first, as a folder's IMU file is).
     """
 
     def __init__(self, bag: str | Path, ros: RosConfig | None = None,
@@ -296,6 +307,20 @@ class BagSource:
                 raise DataError(f"{self.path}: the bag carries no calibration; pass calib=")
             calib = read_calibration(carried / "calib")
         self.calibration = calib
+        self._check_imu()
+
+    def _check_imu(self) -> None:
+        """One pass over the IMU topic: samples no road vehicle produces (deg/s, g, gravity
+        flipped, a saturated gyro) are refused before anything streams, as for a folder."""
+        reader = BagReader(self.path)
+        try:
+            rows: dict[str, list] = {}
+            for _, _, msg in reader.messages({self.ros.imu_topic}):
+                rows.setdefault(imu_frame(self.path, msg, self.ros), []).append(m.imu_from_message(msg))
+        finally:
+            reader.close()
+        if rows:
+            imu_body(rows, self.ros, self.data, self.calibration, f"{self.path} ({self.ros.imu_topic})")
 
     def __iter__(self) -> Iterator[ImuMessage | RadarMessage | CameraMessage | GnssMessage]:
         ros = self.ros

@@ -81,3 +81,16 @@ def test_a_carried_file_is_named_by_bag_and_path():
         read_pose_csv(root / "applanix" / "radar_poses.csv")
     with pytest.raises(DataError, match=r"drive\.bag\[applanix/lidar_poses\.csv\]: pose CSV not found"):
         read_pose_csv(root / "applanix" / "lidar_poses.csv")
+
+
+def test_implausible_imu_in_a_bag_is_refused_by_both_readers(sequence, tmp_path):
+    import hostile
+    from hybrid.ros.bag import BagSource
+
+    src = tmp_path / "g" / sequence.name
+    shutil.copytree(sequence, src)
+    hostile.acc_in_g(src)
+    bag = export_bag(src, tmp_path / "g.bag")
+    for read in (BagRecording, BagSource):
+        with pytest.raises(DataError, match=r"g\.bag \(/.*\): mean specific force .* looks like g"):
+            read(bag)
