@@ -12,6 +12,8 @@ For evenly spaced frames of each simulated drive, the yaw of ``T_k_k1`` [deg/fra
 * ``radar_yaw, deskewed``: the same on images built with every azimuth moved to the scan's time
   (``polar_to_cartesian_deskewed``) with the motion a live system has: the correlation's
   translation at the gyro yaw and the gyro's yaw rate over the frame;
+* ``... drawn turned``: the same, scan k+1 drawn turned by each pass's yaw straight from its polar
+  scan (``radar_yaw(draw_k1=...)``) instead of its image turned;
 * ``... from 0``: the same started from yaw 0 with 6 passes: no gyro anywhere in it;
 * ``... true motion``: deskewed with the ground-truth motion (diagnostic).
 
@@ -28,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -81,10 +82,12 @@ def _timed(series: Series, fn) -> float:
 
 
 def _deskewed(scan: RadarScan, px: int, res_m: float, t_xy_m: np.ndarray, yaw_rad: float,
-              dt_s: float, ref_t_us: int | None = None) -> torch.Tensor:
-    """The scan's image with its azimuths moved to ``ref_t_us`` at the frame's mean motion."""
+              dt_s: float, ref_t_us: int | None = None, output_yaw_rad: float = 0.0) -> torch.Tensor:
+    """The scan's image with its azimuths moved to ``ref_t_us`` at the frame's mean motion
+    (drawn turned by ``output_yaw_rad``)."""
     v = (float(t_xy_m[0]) / dt_s, float(t_xy_m[1]) / dt_s)
-    return torch.from_numpy(polar_to_cartesian_deskewed(scan, px, res_m, v, yaw_rad / dt_s, ref_t_us))
+    return torch.from_numpy(polar_to_cartesian_deskewed(scan, px, res_m, v, yaw_rad / dt_s, ref_t_us,
+                                                        output_yaw_rad=output_yaw_rad))
 
 
 def _ry(a: torch.Tensor, b: torch.Tensor, ref: float, res_m: float, max_range_m: float,
@@ -99,7 +102,8 @@ def measure_drive(sequence: Path, data_cfg, frames: int, px: int, res_m: float) 
     ds = FrameWindowDataset([sequence], cfg, window=1, stride=1)
     max_range_m = 0.5 * px * res_m
     names = ["gyro", "FM 1 pass, raw", "radar_yaw, raw", "radar_yaw, deskewed",
-             "radar_yaw, deskewed, from 0", "radar_yaw, deskewed, true motion"]
+             "radar_yaw, deskewed, drawn turned", "radar_yaw, deskewed, from 0",
+             "radar_yaw, deskewed, true motion"]
     series = {n: Series() for n in names}
     true_yaw, step = [], []
     starts = window_starts(ds.frames[0], 1, 1)  # item i is frame starts[i] of the one drive
@@ -122,6 +126,7 @@ def measure_drive(sequence: Path, data_cfg, frames: int, px: int, res_m: float) 
         _timed(series["radar_yaw, raw"], lambda: _ry(a, b1, yg, res_m, max_range_m))
 
         images: list[torch.Tensor] = []
+        motion: list[np.ndarray] = []
 
         def live() -> tuple[float, float]:
             t = correlation_translation(a, b1, torch.tensor(yg), res_m, MIN_RANGE_M, max_range_m,
@@ -129,9 +134,16 @@ def measure_drive(sequence: Path, data_cfg, frames: int, px: int, res_m: float) 
             da = _deskewed(p0, px, res_m, t, yg, dt_s)
             db = _deskewed(p1, px, res_m, t, yg, dt_s)
             images.extend((da, db))
+            motion.append(t)
             return _ry(da, db, yg, res_m, max_range_m)
         _timed(series["radar_yaw, deskewed"], live)
         da, db = images
+
+        def drawn() -> tuple[float, float]:
+            draw = lambda yaw: _deskewed(p1, px, res_m, motion[0], yg, dt_s, output_yaw_rad=yaw)  # noqa: E731
+            fit = radar_yaw(da, None, torch.tensor(yg, dtype=torch.float32), res_m, max_range_m, draw_k1=draw)
+            return fit.yaw.item(), fit.sigma.item()
+        _timed(series["radar_yaw, deskewed, drawn turned"], drawn)
         _timed(series["radar_yaw, deskewed, from 0"],
                lambda: _ry(da, db, 0.0, res_m, max_range_m, PASSES_FROM_ZERO))
         _timed(series["radar_yaw, deskewed, true motion"], lambda: _ry(

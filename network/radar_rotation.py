@@ -37,12 +37,23 @@ Two things bias the raw measurement, and :func:`radar_yaw` undoes both:
   (``hybrid.data.radar.polar_to_cartesian_deskewed``, with the motion a live system has: the
   correlation's translation and the gyro's yaw rate; the true motion does no better).
 
+A third pull remains when scan k+1's *image* is turned (:func:`rotate_image`): its own pixel
+lattice turns with its content and votes for a yaw of zero. Drawn turned straight from the polar
+scan (``radar_yaw(draw_k1=...)``), the image is resampled once, on the output grid. On three
+simulated test drives (140 frames each, deskewed; ``benchmarks/radar_rotation_quality.py``, row
+``drawn turned``) the per-frame spread drops from 0.094 / 0.111 / 0.093 to 0.080 / 0.102 /
+0.073 deg and the constant part of the error from +0.005 / +0.003 / -0.019 to -0.001 / -0.002 /
+-0.016 deg per frame; a scale error of the measured yaw (-5 %, -1 %, -0.8 % of the true yaw on
+night, overcast and sunny) is untouched by it, by the deskew and by the start, and is not
+explained here.
+
 Nothing here has weights or a gradient.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import torch
 import torch.nn.functional as F
@@ -164,9 +175,10 @@ def yaw_sigma(sharpness: torch.Tensor, res_m: float) -> torch.Tensor:
     return (per_bluntness * (1.0 - sharpness)).clamp_min(YAW_SIGMA_MIN_RAD)
 
 
-def radar_yaw(scan_k: torch.Tensor, scan_k1: torch.Tensor, yaw_ref: torch.Tensor, res_m: float,
+def radar_yaw(scan_k: torch.Tensor, scan_k1: torch.Tensor | None, yaw_ref: torch.Tensor, res_m: float,
               max_range_m: float, min_range_m: float = YAW_MIN_RANGE_M,
-              passes: int = YAW_PASSES) -> RadarYaw:
+              passes: int = YAW_PASSES,
+              draw_k1: Callable[[float], torch.Tensor] | None = None) -> RadarYaw:
     """The radar's own yaw of ``T_k_k1`` [rad], with a per-frame sigma.
 
     :func:`spectral_rotation` run ``passes`` times, each pass turning scan k+1 by the previous
@@ -181,13 +193,25 @@ def radar_yaw(scan_k: torch.Tensor, scan_k1: torch.Tensor, yaw_ref: torch.Tensor
         res_m: image resolution [m/px].
         max_range_m, min_range_m: the ring of ranges used [m].
         passes: number of passes, >= 1.
+        draw_k1: instead of ``scan_k1``, a function that draws scan k+1's image turned by a yaw
+            [rad] straight from its polar scan (``J(p) = I(R(yaw)^T p)``,
+            ``hybrid.data.radar.polar_to_cartesian_deskewed(..., output_yaw_rad=yaw)``): one
+            resampling instead of two, so the image's own pixel lattice is not turned with its
+            content and cannot vote for a yaw of zero (one frame at a time: ``(P, P)`` images).
     Returns:
         :class:`RadarYaw` of ``(...)`` tensors, computed without gradient.
     """
     if passes < 1:
         raise ValueError(f"radar_yaw: passes must be >= 1, got {passes}")
+    if (scan_k1 is None) == (draw_k1 is None):
+        raise ValueError("radar_yaw: give scan_k1 or draw_k1, not both")
     yaw = yaw_ref
     for _ in range(passes):
-        fit = spectral_rotation(scan_k, scan_k1, yaw, res_m, min_range_m, max_range_m)
-        yaw = fit.yaw
+        if draw_k1 is None:
+            fit = spectral_rotation(scan_k, scan_k1, yaw, res_m, min_range_m, max_range_m)
+            yaw = fit.yaw
+        else:
+            turned = draw_k1(float(yaw)).to(scan_k.dtype)
+            fit = spectral_rotation(scan_k, turned, torch.zeros_like(yaw), res_m, min_range_m, max_range_m)
+            yaw = yaw + fit.yaw
     return RadarYaw(yaw, yaw_sigma(fit.sharpness, res_m), fit.sharpness)

@@ -20,6 +20,7 @@ right); azimuth ``a`` points at ``r (cos a, sin a)``.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -291,7 +292,8 @@ def polar_to_cartesian(scan: RadarScan, cart_px: int, cart_res_m: float,
 def polar_to_cartesian_deskewed(scan: RadarScan, cart_px: int, cart_res_m: float,
                                 velocity_mps: tuple[float, float], yaw_rate_radps: float,
                                 ref_t_us: int | None = None,
-                                zero_min_range: bool = True) -> np.ndarray:
+                                zero_min_range: bool = True,
+                                output_yaw_rad: float = 0.0) -> np.ndarray:
     """:func:`polar_to_cartesian` with every azimuth's returns moved to one reference time.
 
     Azimuth ``a`` is measured at its own stamp ``t_a`` (the sweep takes a whole revolution, 250 ms
@@ -309,6 +311,9 @@ def polar_to_cartesian_deskewed(scan: RadarScan, cart_px: int, cart_res_m: float
         yaw_rate_radps: ``ω`` [rad/s] about the radar's z (down).
         ref_t_us: the reference time [µs]; None: the scan stamp ``scan.t_us``.
         zero_min_range: zero the first ``round(2.5 m / res)`` bins (Boreas convention).
+        output_yaw_rad: the image drawn turned by this yaw, ``J(p) = I(R(yaw)^T p)`` as
+            ``network.radar_correlation.rotate_image`` turns an image, but straight from the
+            polar scan: one resampling, on the output grid only.
     Returns:
         (P, P) float32 in [0, 1]; with zero motion the same image as :func:`polar_to_cartesian`
         up to the interpolation of the azimuth (here linear in angle between the measured
@@ -331,8 +336,10 @@ def polar_to_cartesian_deskewed(scan: RadarScan, cart_px: int, cart_res_m: float
 
     centre = cart_px / 2.0 - 0.5
     idx = np.arange(cart_px, dtype=np.float64)
-    x_ref = np.broadcast_to((centre - idx)[:, None] * cart_res_m, (cart_px, cart_px))
-    y_ref = np.broadcast_to((idx - centre)[None, :] * cart_res_m, (cart_px, cart_px))
+    x_out = np.broadcast_to((centre - idx)[:, None] * cart_res_m, (cart_px, cart_px))
+    y_out = np.broadcast_to((idx - centre)[None, :] * cart_res_m, (cart_px, cart_px))
+    co, so = math.cos(output_yaw_rad), math.sin(output_yaw_rad)
+    x_ref, y_ref = co * x_out + so * y_out, -so * x_out + co * y_out  # R(yaw)^T p
     vx, vy, w = float(velocity_mps[0]), float(velocity_mps[1]), float(yaw_rate_radps)
 
     def row_of(x: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -74,3 +74,20 @@ def test_bad_image_size_is_refused():
     scan = _moving_scan(POSTS, (0.0, 0.0), 0.0)
     with pytest.raises(DataError, match="cart_px"):
         polar_to_cartesian_deskewed(scan, 0, RES, (0.0, 0.0), 0.0)
+
+
+def test_drawn_turned_is_the_image_turned_as_rotate_image_turns_it():
+    import torch
+
+    from network.radar_correlation import rotate_image
+
+    scan = _moving_scan(POSTS, (6.0, 0.0), 0.2)
+    turn = math.radians(12.0)
+    drawn = polar_to_cartesian_deskewed(scan, PX, RES, (6.0, 0.0), 0.2, output_yaw_rad=turn)
+    turned = rotate_image(torch.from_numpy(polar_to_cartesian_deskewed(scan, PX, RES, (6.0, 0.0), 0.2))[None],
+                          torch.tensor([turn]))[0].numpy()
+    c, s = math.cos(turn), math.sin(turn)
+    for p in POSTS:  # each post lands at R(turn) p in both, within a pixel
+        q = np.array([c * p[0] - s * p[1], s * p[0] + c * p[1]])
+        assert np.linalg.norm(_centroid(drawn, q) - q) < RES
+        assert np.linalg.norm(_centroid(turned, q) - q) < RES

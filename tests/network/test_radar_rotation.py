@@ -96,3 +96,23 @@ def test_wrong_shapes_and_passes_are_refused():
         radar_yaw(a, b[:-1], torch.tensor(0.0), RES, MAX_RANGE_M)
     with pytest.raises(ValueError, match="passes"):
         radar_yaw(a, b, torch.tensor(0.0), RES, MAX_RANGE_M, passes=0)
+
+
+def test_scan_k1_drawn_turned_gives_the_same_yaw():
+    # draw_k1: scan k+1 drawn turned by each pass's yaw, as the deskewed polar rendering does
+    rng = np.random.default_rng(7)
+    r, a = rng.uniform(5.0, 62.0, 250), rng.uniform(-math.pi, math.pi, 250)
+    pts_k, power = np.stack([r * np.cos(a), r * np.sin(a)], 1), rng.uniform(0.3, 1.0, 250)
+    t, yaw = np.array([2.0, 0.2]), math.radians(0.7)
+
+    def R(th: float) -> np.ndarray:
+        return np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+
+    def draw(turn: float) -> torch.Tensor:  # J(p) = I_k1(R(turn)^T p): blobs at R(turn) p_k1
+        return _render((pts_k - t) @ R(yaw) @ R(turn).T, power)
+
+    scan_k = _render(pts_k, power)
+    fit = radar_yaw(scan_k, None, torch.tensor(0.0), RES, MAX_RANGE_M, min_range_m=5.0, passes=6, draw_k1=draw)
+    assert abs(math.degrees(fit.yaw.item()) - 0.7) < 0.05
+    with pytest.raises(ValueError, match="scan_k1 or draw_k1"):
+        radar_yaw(scan_k, scan_k, torch.tensor(0.0), RES, MAX_RANGE_M, draw_k1=draw)
