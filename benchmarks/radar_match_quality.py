@@ -46,6 +46,8 @@ def match_quality(checkpoint: Path, data: Path, split: str, n_sequences: int, n_
     model, cfg, _ = load_model(checkpoint)
     if not cfg.model.use_radar:
         raise HybridError(f"{checkpoint}: the model has no radar encoder (model.use_radar=false)")
+    if not model.radar_encoder.gives_matches:
+        raise HybridError(f"{checkpoint}: its radar encoder ({cfg.model.radar_encoder}) gives no matches")
     if cfg.data.pose_frame.value != "radar":
         raise HybridError(f"{checkpoint}: needs targets in the radar frame (data.pose_frame=radar)")
     split_dir = data / split
@@ -65,15 +67,16 @@ def match_quality(checkpoint: Path, data: Path, split: str, n_sequences: int, n_
         for start in range(0, len(idx), 4):
             b = collate([ds[int(i)] for i in idx[start:start + 4]])
             enc = model.radar_encoder(b["radar"])
+            matches = enc.matches
             truth = b["target"][..., [0, 1, 5]]  # (B, W, 3)
-            true_k1 = position_in_next_scan(enc.keypoints_m, truth)
-            dist = (enc.pseudo_m - true_k1).norm(dim=-1)  # (B, W, N)
+            true_k1 = position_in_next_scan(matches.keypoints_m, truth)
+            dist = (matches.pseudo_m - true_k1).norm(dim=-1)  # (B, W, N)
             in_view = (true_k1.abs() < half_m).all(-1)
-            weights = enc.match_weights  # (B, W, N)
+            weights = matches.weights  # (B, W, N)
             top = weights >= weights.quantile(0.75, dim=-1, keepdim=True)
             errs.append(dist[in_view])
             strong.append(dist[in_view & top])
-            poses.append(enc.pose_aux.reshape(-1, 3))
+            poses.append(enc.pose.reshape(-1, 3))
             truths.append(truth.reshape(-1, 3))
             inlier = (dist < INLIER_RADIUS_M) & in_view
             svd_share.append((weights * inlier).sum() / weights.sum().clamp_min(1e-12))
@@ -81,7 +84,7 @@ def match_quality(checkpoint: Path, data: Path, split: str, n_sequences: int, n_
                 out = model(b["radar"], b["camera"], b["imu"], camera_valid=b["camera_valid"],
                             radar_valid=b["radar_valid"], frame_dt_s=frame_dt_from_stamps(b["t_us"]),
                             R_pose_body=b["R_pose_body"])
-                prob = torch.sigmoid(out.radar_inlier_logits) * enc.evidence.in_range
+                prob = torch.sigmoid(out.radar_inlier_logits) * matches.evidence.in_range
                 clf_share.append((prob * inlier).sum() / prob.sum().clamp_min(1e-12))
                 prior_poses.append(out.prior_pose[..., [0, 1, 5]].reshape(-1, 3))
     err, err_top = torch.cat(errs), torch.cat(strong)

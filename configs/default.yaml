@@ -16,13 +16,14 @@ model:
   use_radar: true
   use_camera: true
   use_imu: true
+  radar_encoder: under_the_radar          # network/radar_encoders/ (the one there)
+  radar_feature_dim: 128
   radar_unet_channels: [4, 8, 16, 32]    # 60 descriptor channels
   radar_patch_px: 16                      # 256 keypoints
   radar_match_temperature: 0.01
   radar_match_stride: 2                   # match against a 128 x 128 map
   radar_match_chunk: 64
   radar_desc_proj_channels: 4
-  radar_feature_dim: 128
   radar_max_range_m: 0.0                  # keypoints beyond this range get weight 0 (0: no mask);
                                           # the simulated radar reaches 68 m (272 bins x 0.25 m)
   radar_inlier_hidden_dim: 16             # inlier classifier (pose_prior: imu_radar)

@@ -158,8 +158,8 @@ def load_model_state(model: torch.nn.Module, ckpt: Checkpoint, path: str | Path 
     """Load ``ckpt.model_state`` into ``model`` strictly; mismatches become CheckpointError."""
     own = model.state_dict()
     state = dict(ckpt.model_state)
-    # Checkpoints written before the output normalisation lack its buffers; the neutral values
-    # (mean 0, std 1, offset 0) make the heads exactly the old ones.
+    # A checkpoint without the output normalisation's buffers gets their neutral values (mean 0,
+    # std 1, offset 0): heads that predict in the targets' own units.
     for key, value in LEGACY_DEFAULT_BUFFERS.items():
         if key in own and key not in state:
             state[key] = torch.full_like(own[key], value)

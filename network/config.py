@@ -16,6 +16,8 @@ import enum
 import math
 from dataclasses import dataclass
 
+from network.radar_encoders import REGISTRY as RADAR_ENCODERS
+
 
 class FusionMode(str, enum.Enum):
     """Which fusion block joins the modality features."""
@@ -57,6 +59,10 @@ class RadarPriorTranslation(str, enum.Enum):
     CORRELATION = "correlation"
 
 
+# Which radar encoder (``network/radar_encoders/``): one member per name of its registry.
+RadarEncoderName = enum.Enum("RadarEncoderName", {name: name for name in RADAR_ENCODERS}, type=str)
+
+
 class MissingCamera(str, enum.Enum):
     """What replaces the camera feature of a frame whose image pair is not valid."""
 
@@ -87,7 +93,10 @@ class ModelConfig:
     use_camera: bool = True
     use_imu: bool = True
 
-    # --- radar encoder (Under the Radar) ---
+    # --- radar encoder: which one (network/radar_encoders/), its feature size ---
+    radar_encoder: RadarEncoderName = RadarEncoderName("under_the_radar")
+    radar_feature_dim: int = 128
+    # --- Under the Radar's sizes (network/radar_encoders/under_the_radar.py) ---
     radar_unet_channels: tuple[int, ...] = (4, 8, 16, 32)  # one entry per UNet level
     radar_patch_px: int = 16  # keypoint patch side; N = (radar_px / radar_patch_px)^2 keypoints
     radar_match_temperature: float = 0.01
@@ -98,7 +107,6 @@ class ModelConfig:
     radar_match_stride: int = 2
     radar_match_chunk: int = 64
     radar_desc_proj_channels: int = 4  # Δdesc channels after a learned 1x1 projection
-    radar_feature_dim: int = 128
     # Keypoints farther than this from the radar get weight 0 (no returns there: the image
     # corners lie beyond the sensor's range); 0 = no range mask.
     radar_max_range_m: float = 0.0
@@ -152,12 +160,19 @@ class ModelConfig:
         return self.pose_prior is not PosePrior.NONE and not self.pose_prior_refine_rotation
 
     def __post_init__(self) -> None:
-        problems: list[str] = []
-        # Accept plain strings when constructed directly (the YAML loader converts already).
+        self._convert_choices()
+        problems = self._radar_problems() + self._camera_problems() + self._head_problems()
+        if problems:
+            raise ValueError("; ".join(problems))
+
+    def _convert_choices(self) -> None:
+        """Plain strings of the choices (when constructed directly) into their enums, lists into
+        tuples; an unknown choice raises at once (its one line names the known ones)."""
         for name, enum_cls in (("fusion", FusionMode), ("covariance", CovarianceMode),
                                ("missing_camera", MissingCamera),
                                ("pose_prior", PosePrior),
-                               ("radar_prior_translation", RadarPriorTranslation)):
+                               ("radar_prior_translation", RadarPriorTranslation),
+                               ("radar_encoder", RadarEncoderName)):
             value = getattr(self, name)
             if not isinstance(value, enum_cls):
                 try:
@@ -168,6 +183,9 @@ class ModelConfig:
         for name in ("radar_unet_channels", "camera_encoder_channels", "camera_pool_hw",
                      "covariance_sigma_scale"):
             object.__setattr__(self, name, tuple(getattr(self, name)))
+
+    def _radar_problems(self) -> list[str]:
+        problems: list[str] = []
         if not (self.use_radar or self.use_camera or self.use_imu):
             problems.append("at least one of use_radar, use_camera, use_imu must be true")
         levels = len(self.radar_unet_channels)
@@ -200,6 +218,10 @@ class ModelConfig:
             problems.append(f"radar_res_m must be > 0 m/px, got {self.radar_res_m}")
         if self.radar_match_temperature <= 0.0:
             problems.append(f"radar_match_temperature must be > 0, got {self.radar_match_temperature}")
+        return problems
+
+    def _camera_problems(self) -> list[str]:
+        problems: list[str] = []
         if self.camera_height % 8 or self.camera_width % 8:
             problems.append(
                 f"camera size {self.camera_height}x{self.camera_width} px must be multiples of 8"
@@ -213,6 +235,12 @@ class ModelConfig:
                 )
         if self.camera_iters < 1:
             problems.append(f"camera_iters must be >= 1, got {self.camera_iters}")
+        if self.camera_corr_radius < 0:
+            problems.append(f"camera_corr_radius must be >= 0, got {self.camera_corr_radius}")
+        return problems
+
+    def _head_problems(self) -> list[str]:
+        problems: list[str] = []
         if self.imu_samples < 1:
             problems.append(f"imu_samples must be >= 1, got {self.imu_samples}")
         scale = self.covariance_sigma_scale
@@ -231,10 +259,7 @@ class ModelConfig:
         ):
             if getattr(self, name) < 1:
                 problems.append(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.camera_corr_radius < 0:
-            problems.append(f"camera_corr_radius must be >= 0, got {self.camera_corr_radius}")
-        if problems:
-            raise ValueError("; ".join(problems))
+        return problems
 
     # --- derived sizes ---
     @property

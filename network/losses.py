@@ -92,48 +92,6 @@ def gaussian_nll_full(pred: torch.Tensor, target: torch.Tensor, cov: torch.Tenso
     return nll.to(pred.dtype)
 
 
-def radar_descriptor_loss(
-    keypoints_m: torch.Tensor,
-    lse: torch.Tensor,
-    desc_kp: torch.Tensor,
-    desc_map_tgt: torch.Tensor,
-    target: torch.Tensor,
-    radar_px: int,
-    res_m: float,
-    temperature: float,
-    in_range: torch.Tensor | None = None,
-) -> torch.Tensor:
-    """Cross-entropy of the softmax matcher against the true target cell (Under the Radar / HERO).
-
-    The matcher's logits of keypoint ``i`` over the target cells are ``d_i · D_j / T``; the
-    loss is ``-log p_i(true) = logsumexp_j(d_i · D_j / T) - d_i · D(u_i) / T`` with ``D(u_i)`` the
-    (bilinear, re-normalised) target descriptor at the keypoint's true position ``u_i`` in scan
-    k+1 (from the true motion). It teaches each descriptor to single out its own cell, not only
-    a soft-argmax near it. Averaged over the keypoints whose true position stays in the image
-    (and within range, ``in_range``).
-
-    Args:
-        keypoints_m: ``(B, W, N, 2)`` keypoints of scan k [m]; lse ``(B, W, N)`` the matcher's
-            logsumexp (``MatchEvidence.lse``); desc_kp ``(B*W, N, C)``, desc_map_tgt
-            ``(B*W, C, h, w)`` (``RadarEncoding.match_descriptors``); target ``(B, W, 3)``
-            ``[t_x, t_y, yaw]`` of ``T_k_k1``; in_range ``(B, W, N)`` or None.
-    """
-    from network.kabsch import metres_to_pixel, position_in_next_scan
-    from network.keypoints import sample_at
-
-    batch, n_frames, n_kp = lse.shape
-    true_k1 = position_in_next_scan(keypoints_m, target)  # (B, W, N, 2)
-    half_m = 0.5 * radar_px * res_m
-    valid = (true_k1.abs() < half_m).all(-1).to(lse.dtype)
-    if in_range is not None:
-        valid = valid * in_range
-    uv = metres_to_pixel(true_k1, radar_px, res_m).reshape(batch * n_frames, n_kp, 2)
-    d_true = torch.nn.functional.normalize(sample_at(desc_map_tgt, uv, radar_px), dim=-1)
-    logit_true = (desc_kp * d_true).sum(-1).reshape(batch, n_frames, n_kp) / temperature
-    ce = lse - logit_true
-    return (ce * valid).sum() / valid.sum().clamp(min=1.0)
-
-
 def raci_loss(
     pose: torch.Tensor,
     target: torch.Tensor,

@@ -1,8 +1,9 @@
 """RaCI-Net: radar + camera + IMU encoders, attention fusion, temporal LSTM, pose and covariance heads.
 
-This file only wires the boxes of the paper's figure (one file each):
-``radar_encoder`` (Under the Radar + post-processor), ``camera_encoder`` (RAFT-style),
-``imu_encoder`` (LSTM), ``fusion``, ``temporal``, ``heads``.
+This file only wires the boxes of the paper's figure (one file each): the radar encoder
+``model.radar_encoder`` names (``network/radar_encoders/``, read only through the interface of
+``network/radar_encoder.py``), ``camera_encoder`` (RAFT-style), ``imu_encoder`` (LSTM),
+``fusion``, ``temporal``, ``heads``.
 
 Inputs (dataset shapes with a batch dim; frame k of the window uses scans/images k and k+1):
     radar ``(B, W+1, 1, P, P)`` in [0, 1]; camera ``(B, W+1, 3, H, W)`` in [0, 1];
@@ -16,8 +17,6 @@ the output; the flags ``[camera_valid, radar_valid]`` of each frame are passed t
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 from torch import nn
 
@@ -27,94 +26,14 @@ from network.fusion import N_FLAGS, ConcatFusion, SoftFusion, TwoStageAttentionF
 from network.heads import POSE_DIM, CovarianceHead, PoseHead
 from network.imu_encoder import IMU_CHANNELS, ImuEncoder
 from network.inliers import N_QUALITY, InlierClassifier, InlierFit
+from network.outputs import FrameFeatures, RaciNetOutput, StreamCache, cached_entry, frame_valid
 from network.prior import gyro_rotation_prior
 from network.radar_correlation import N_CORRELATION_QUALITY, CorrelationFit, model_correlation
-from network.radar_encoder import RadarEncoder, RadarEncoding, ScanEncoding
+from network.radar_encoders import make_radar_encoder
 from network.shapes import check_floating, check_shape
 from network.temporal import TemporalLSTM, TemporalState
 
 _FUSIONS = {FusionMode.TWO_STAGE: TwoStageAttentionFusion, FusionMode.SOFT: SoftFusion, FusionMode.CONCAT: ConcatFusion}
-
-
-@dataclass
-class StreamCache:
-    """Encodings of the last scan and image of a window, with the validity they were made with.
-
-    Streaming passes a window's cache to the next call whose first scan and image are those same
-    ones (the caller guarantees that); each scan then goes through the radar UNet and each image
-    through the camera feature encoder once instead of twice. An entry whose validity differs
-    from the new call's first flag is not used.
-    """
-
-    radar: ScanEncoding | None
-    radar_valid: torch.Tensor | None  # (B,) bool
-    camera_fmap: torch.Tensor | None  # (B, D, H/8, W/8)
-    camera_valid: torch.Tensor | None  # (B,) bool
-
-
-@dataclass
-class FrameFeatures:
-    """Per-frame encoder outputs of a window."""
-
-    features: dict[str, torch.Tensor]  # "imu" / "radar" / "camera" -> (B, W, D_m)
-    flags: torch.Tensor  # (B, W, 2) float [camera_valid, radar_valid] of each frame
-    radar: RadarEncoding | None
-    camera_flow: torch.Tensor | None  # (B, W, 2, H/8, W/8)
-    cache: StreamCache
-    # model.radar_prior_translation=correlation: the scans' shift at the gyro's yaw (B, W, ...)
-    radar_correlation: CorrelationFit | None = None
-
-
-@dataclass
-class RaciNetOutput:
-    """Network outputs; component order ``[x, y, z, roll, pitch, yaw]`` (m, rad), in the frame of
-    the training targets (``DataConfig.pose_frame``).
-
-    pose ``(B, W, 6)``: relative pose ``T_k_k1`` as ``[t, r]``.
-    log_var ``(B, W, 6)``: ``log diag(cov)``.
-    cov ``(B, W, 6, 6)``: always filled (diagonal from log_var, or full from the Cholesky head).
-    masks: fusion masks, ``(B, W, D_m)`` in [0, 1] (empty for concat fusion).
-    radar_pose_aux ``(B, W, 3)``: SVD pose ``[t_x, t_y, yaw]`` of ``T_k_k1`` in the radar frame
-        (x forward, y right, yaw about z down) [m, m, rad]; None when the radar is disabled.
-    radar_keypoints_m, radar_pseudo_m ``(B, W, N, 2)``: the keypoints of scan k and their
-        pseudo-points in scan k+1, ``[x, y]`` in the radar frame [m] (the SVD's correspondences;
-        the correspondence loss supervises them); None when the radar is disabled.
-    camera_flow ``(B, W, 2, H/8, W/8)``: the camera encoder's flow from image k to k+1 [1/8-res px]
-        (the photometric loss supervises it); None when the camera is disabled.
-    prior_pose, radar_inlier_logits, prior_quality: the pose prior the head refined, the inlier
-        classifier's logits and the radar fit's quality (``network.prior``, ``network.inliers``).
-    state: temporal LSTM state after the last frame (pass it to the next call).
-    flags ``(B, W, 2)``: ``[camera_valid, radar_valid]`` per frame as seen by the fusion.
-    cache: encodings of the last scan / image (see :class:`StreamCache`).
-    """
-
-    pose: torch.Tensor
-    log_var: torch.Tensor
-    cov: torch.Tensor
-    masks: dict[str, torch.Tensor]
-    radar_pose_aux: torch.Tensor | None
-    state: TemporalState
-    flags: torch.Tensor
-    cache: StreamCache | None = None
-    radar_keypoints_m: torch.Tensor | None = None
-    radar_pseudo_m: torch.Tensor | None = None
-    camera_flow: torch.Tensor | None = None
-    prior_pose: torch.Tensor | None = None  # (B, W, 6) the pose prior (None without one)
-    radar_inlier_logits: torch.Tensor | None = None  # (B, W, N) (pose_prior=imu_radar only)
-    prior_quality: torch.Tensor | None = None  # (B, W, N_QUALITY) (pose_prior=imu_radar only)
-    radar: RadarEncoding | None = None  # the radar encoder's full output (training losses)
-
-
-def _cached(entry, cached_valid: torch.Tensor | None, valid_first: torch.Tensor):
-    """The cached entry if it was made with the same validity as the new first scan/image."""
-    if entry is None or cached_valid is None or not torch.equal(cached_valid, valid_first):
-        return None
-    return entry
-
-
-def _frame_valid(valid: torch.Tensor) -> torch.Tensor:
-    """``(B, W+1)`` per image -> ``(B, W)`` per frame (both images valid)."""
-    return valid[:, :-1] & valid[:, 1:]
 
 
 class RaciNet(nn.Module):
@@ -128,9 +47,9 @@ class RaciNet(nn.Module):
             self.imu_encoder = ImuEncoder(cfg)
             dims["imu"] = cfg.imu_hidden_dim
         if cfg.use_radar:
-            self.radar_encoder = RadarEncoder(cfg)
-            self.missing_radar = nn.Parameter(torch.zeros(cfg.radar_feature_dim))
-            dims["radar"] = cfg.radar_feature_dim
+            self.radar_encoder = make_radar_encoder(cfg)
+            self.missing_radar = nn.Parameter(torch.zeros(self.radar_encoder.feature_dim))
+            dims["radar"] = self.radar_encoder.feature_dim
         if cfg.use_camera:
             self.camera_encoder = CameraEncoder(cfg)
             self.missing_camera = nn.Parameter(
@@ -146,6 +65,9 @@ class RaciNet(nn.Module):
             # R_pose_body of the training data's calibration; a caller passes its own per call.
             self.register_buffer("R_pose_body", torch.eye(3))
         if self.prior is PosePrior.IMU_RADAR:
+            if not self.radar_encoder.gives_matches:
+                raise ValueError(f"pose_prior=imu_radar needs a radar encoder that gives matches; "
+                                 f"model.radar_encoder={cfg.radar_encoder!r} gives none")
             half_m = 0.5 * cfg.radar_px * cfg.radar_res_m
             self.radar_inliers = InlierClassifier(
                 cfg.radar_inlier_hidden_dim, cfg.radar_max_range_m or half_m * 2 ** 0.5)
@@ -228,7 +150,7 @@ class RaciNet(nn.Module):
         batch, n_frames, ref = self._window(radar, camera, imu)
         camera_valid = self._valid("camera_valid", camera_valid, batch, n_frames, ref)
         radar_valid = self._valid("radar_valid", radar_valid, batch, n_frames, ref)
-        camera_ok, radar_ok = _frame_valid(camera_valid), _frame_valid(radar_valid)
+        camera_ok, radar_ok = frame_valid(camera_valid), frame_valid(radar_valid)
         features: dict[str, torch.Tensor] = {}
         radar_out, flow = None, None
         out_cache = StreamCache(None, None, None, None)
@@ -236,13 +158,13 @@ class RaciNet(nn.Module):
             features["imu"] = self.imu_encoder(imu)
         if self.cfg.use_radar:
             radar = torch.where(radar_valid[:, :, None, None, None], radar, torch.zeros_like(radar))
-            first = _cached(cache.radar, cache.radar_valid, radar_valid[:, 0]) if cache else None
+            first = cached_entry(cache.radar, cache.radar_valid, radar_valid[:, 0]) if cache else None
             radar_out = self.radar_encoder(radar, first=first)
             features["radar"] = torch.where(radar_ok[..., None], radar_out.feature, self.missing_radar)
             out_cache.radar, out_cache.radar_valid = radar_out.last_scan, radar_valid[:, -1]
         if self.cfg.use_camera:
             camera = torch.where(camera_valid[:, :, None, None, None], camera, torch.zeros_like(camera))
-            first_fmap = _cached(cache.camera_fmap, cache.camera_valid, camera_valid[:, 0]) if cache else None
+            first_fmap = cached_entry(cache.camera_fmap, cache.camera_valid, camera_valid[:, 0]) if cache else None
             camera_feature, flow, last_fmap = self.camera_encoder.encode(camera, first_fmap=first_fmap)
             features["camera"] = torch.where(camera_ok[..., None], camera_feature, self.missing_camera)
             out_cache.camera_fmap, out_cache.camera_valid = last_fmap, camera_valid[:, -1]
@@ -299,8 +221,9 @@ class RaciNet(nn.Module):
         if self.prior is PosePrior.IMU:
             return torch.cat([t_mean, rpy], dim=-1), None
         radar = frames.radar
-        fit = self.radar_inliers(radar.keypoints_m, radar.pseudo_m, radar.evidence, rpy[..., 2],
-                                 radar.pose_aux[..., 2])
+        matches = radar.matches
+        fit = self.radar_inliers(matches.keypoints_m, matches.pseudo_m, matches.evidence, rpy[..., 2],
+                                 radar.pose[..., 2])
         radar_ok = frames.flags[..., 1:2] > 0.5
         t_xy = fit.translation
         if self.correlate:
@@ -341,12 +264,13 @@ class RaciNet(nn.Module):
             cov = cov * s[:, None] * s[None, :]
             log_var = log_var + 2.0 * torch.log(s)
         radar = frames.radar
+        matches = radar.matches if radar is not None else None
         return RaciNetOutput(
             pose=pose, log_var=log_var, cov=cov, masks=masks,
-            radar_pose_aux=radar.pose_aux if radar is not None else None,
+            radar_pose_aux=radar.pose if radar is not None else None,
             state=state, flags=frames.flags, cache=frames.cache,
-            radar_keypoints_m=radar.keypoints_m if radar is not None else None,
-            radar_pseudo_m=radar.pseudo_m if radar is not None else None,
+            radar_keypoints_m=matches.keypoints_m if matches is not None else None,
+            radar_pseudo_m=matches.pseudo_m if matches is not None else None,
             camera_flow=frames.camera_flow,
             prior_pose=prior,
             radar_inlier_logits=fit.logits if fit is not None else None,

@@ -1,142 +1,33 @@
-"""Radar encoder: Under the Radar (UNet, keypoints, softmax matcher, weighted SVD) + post-processor.
+"""What RaCI-Net needs from a radar encoder: the one interface between an encoder and the rest.
 
-Per estimation frame k (scans k and k+1 of the window):
+A radar encoder turns a window of ``W+1`` cartesian scans ``(B, W+1, 1, P, P)`` into one
+:class:`RadarFrames` per window:
 
-1. UNet on every scan of the window (each scan once): encoder maps, a detector decoder (raw
-   logits, fed to the spatial softmax) and a score decoder (sigmoid).
-2. Descriptors: all encoder maps resized to the matching map (stride ``radar_match_stride``),
-   concatenated and L2-normalised (``sum(radar_unet_channels)`` channels).
-3. Keypoints of scan k by spatial softmax over ``radar_patch_px`` patches; softmax matcher
-   (temperature 0.01) against scan k+1's descriptor map -> pseudo-points.
-4. Match weight ``w_i = s_k(kp_i) * s_k1(pseudo_i) * (1 + cos(d_i, d'_i)) / 2`` (keypoint score,
-   pseudo-point score, descriptor similarity mapped to [0, 1]).
-5. Weighted Kabsch in metres: ``p_k ≈ R p_k1 + t``, i.e. ``T_k_k1`` in the radar frame, returned
-   as the auxiliary output ``[t_x, t_y, yaw]`` (x forward, y right, yaw about z down).
-6. Post-processor (paper): per keypoint the row ``[Δdesc_i, Δx_i, Δy_i, Δθ_i]`` with
-   ``Δ(x, y) = pseudo - keypoint`` [m] and ``Δθ = atan2(Δy, Δx)``; ``Δdesc`` is the change of a
-   learned 1x1 projection of the descriptors to ``radar_desc_proj_channels`` channels (the raw
-   248-channel difference would make the FC ``N * 251`` wide). The ``N`` rows are flattened and
-   one FC gives the radar feature.
+* ``feature`` ``(B, W, feature_dim)``: the radar input of the fusion, one vector per frame;
+* ``last_scan``: the encoder's own encoding of scan ``W`` (opaque to everyone else); the stream
+  cache hands it back as ``first`` of the next window, so each scan is encoded once;
+* ``pose`` ``(B, W, 3)`` or None: the encoder's own ``[t_x, t_y, yaw]`` of ``T_k_k1`` in the
+  radar frame [m, m, rad] (``RaciNetOutput.radar_pose_aux``: the auxiliary pose loss and the
+  inlier fit's yaw check);
+* ``matches`` (:class:`RadarMatches`) or None: point correspondences between scans k and k+1
+  with what each says about itself (the ``imu_radar`` prior's translation votes and its inlier
+  classifier, the correspondence and inlier losses, the viewer's match capture).
 
-The rows do not contain the match weights, so the score decoder (and the similarity term) learn
-only through the auxiliary SVD pose loss (``losses.raci_loss(radar_aux_weight > 0)``). The
-optional correspondence loss (``network.kabsch.radar_match_loss``, not in the paper) supervises
-each pseudo-point with its true position instead of only the pooled SVD pose.
+An encoder that gives matches sets :attr:`RadarEncoder.gives_matches` (the ``imu_radar`` pose
+prior needs them) and fills both ``pose`` and ``matches``. Training terms of the encoder's own
+(beyond the pose and match losses every matching encoder shares) come from
+:meth:`RadarEncoder.auxiliary_loss`. Nothing outside the encoder's file reads more than this.
+
+The encoders live in ``network/radar_encoders/``, one file each, chosen by
+``model.radar_encoder`` (:func:`network.radar_encoders.make_radar_encoder`).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from typing import Any, ClassVar
 
 import torch
-import torch.nn.functional as F
 from torch import nn
-
-from network.config import ModelConfig
-from network.kabsch import pixel_to_metres, safe_atan2, weighted_kabsch_2d
-from network.keypoints import sample_at, softmax_match, spatial_softmax_keypoints
-from network.shapes import check_shape
-
-
-class _DoubleConv(nn.Sequential):
-    """Two 3x3 conv + LeakyReLU (no normalisation: radar power is kept absolute)."""
-
-    def __init__(self, c_in: int, c_out: int) -> None:
-        super().__init__(
-            nn.Conv2d(c_in, c_out, 3, padding=1), nn.LeakyReLU(0.1, inplace=True),
-            nn.Conv2d(c_out, c_out, 3, padding=1), nn.LeakyReLU(0.1, inplace=True),
-        )
-
-
-class _Decoder(nn.Module):
-    """UNet decoder from the encoder pyramid back to full resolution, then a 1x1 head to 1 map."""
-
-    def __init__(self, channels: tuple[int, ...]) -> None:
-        super().__init__()
-        self.blocks = nn.ModuleList(
-            _DoubleConv(channels[level + 1] + channels[level], channels[level])
-            for level in range(len(channels) - 1)
-        )
-        self.head = nn.Conv2d(channels[0], 1, 1)
-
-    def forward(self, pyramid: list[torch.Tensor]) -> torch.Tensor:
-        x = pyramid[-1]
-        for level in reversed(range(len(pyramid) - 1)):
-            skip = pyramid[level]
-            x = F.interpolate(x, size=skip.shape[-2:], mode="bilinear", align_corners=False)
-            x = self.blocks[level](torch.cat([x, skip], dim=1))
-        return self.head(x)
-
-
-class RadarUNet(nn.Module):
-    """UNet with one encoder and two decoders (detector logits, sigmoid scores)."""
-
-    def __init__(self, channels: tuple[int, ...]) -> None:
-        super().__init__()
-        c_in = (1,) + tuple(channels[:-1])
-        self.encoder = nn.ModuleList(_DoubleConv(a, b) for a, b in zip(c_in, channels))
-        self.detector_decoder = _Decoder(channels)
-        self.score_decoder = _Decoder(channels)
-
-    def forward(self, scans: torch.Tensor) -> tuple[list[torch.Tensor], torch.Tensor, torch.Tensor]:
-        """``(S, 1, P, P)`` -> (encoder maps at strides 1, 2, 4 ..., detector logits
-        ``(S, 1, P, P)``, scores ``(S, 1, P, P)`` in [0, 1])."""
-        pyramid = []
-        x = scans
-        for level, block in enumerate(self.encoder):
-            x = block(x if level == 0 else F.max_pool2d(x, 2))
-            pyramid.append(x)
-        return pyramid, self.detector_decoder(pyramid), torch.sigmoid(self.score_decoder(pyramid))
-
-
-def descriptor_map(pyramid: list[torch.Tensor], size_px: int) -> torch.Tensor:
-    """All encoder maps resized to ``(size_px, size_px)``, concatenated, L2-normalised.
-
-    Returns ``(S, sum(C_l), size_px, size_px)``.
-    """
-    resized = []
-    for fmap in pyramid:
-        if fmap.shape[-1] > size_px:
-            resized.append(F.adaptive_avg_pool2d(fmap, size_px))
-        elif fmap.shape[-1] < size_px:
-            resized.append(F.interpolate(fmap, size=(size_px, size_px), mode="bilinear", align_corners=False))
-        else:
-            resized.append(fmap)
-    return F.normalize(torch.cat(resized, dim=1), dim=1)
-
-
-@dataclass
-class ScanEncoding:
-    """Per-scan UNet outputs of ``N`` scans (what a frame needs of each of its two scans).
-
-    Streaming reuses the second scan's encoding of frame k as the first of frame k+1
-    (:attr:`RadarEncoding.last_scan`), so each scan goes through the UNet once.
-    """
-
-    desc: torch.Tensor  # (N, C, h, w) L2-normalised descriptors at the matching stride
-    desc_small: torch.Tensor  # (N, c_red, h, w) learned projection for the post-processor
-    det_logits: torch.Tensor  # (N, 1, P, P)
-    scores: torch.Tensor  # (N, 1, P, P)
-
-    def fields(self) -> tuple[torch.Tensor, ...]:
-        return (self.desc, self.desc_small, self.det_logits, self.scores)
-
-
-@dataclass
-class RadarEncoding:
-    """Radar encoder outputs for a window."""
-
-    feature: torch.Tensor  # (B, W, radar_feature_dim)
-    pose_aux: torch.Tensor  # (B, W, 3) [t_x, t_y, yaw] of T_k_k1 in the radar frame [m, m, rad]
-    keypoints_uv: torch.Tensor  # (B, W, N, 2) keypoints of scan k [px]
-    pseudo_uv: torch.Tensor  # (B, W, N, 2) their matches in scan k+1 [px]
-    keypoints_m: torch.Tensor  # (B, W, N, 2) the keypoints in the radar frame [m]
-    pseudo_m: torch.Tensor  # (B, W, N, 2) the matches in the radar frame [m]
-    match_weights: torch.Tensor  # (B, W, N)
-    last_scan: ScanEncoding  # encoding of scan W (batch B), to pass as ``first`` of the next window
-    evidence: MatchEvidence | None = None  # per-match inputs of the inlier classifier
-    # (desc_kp (B*W, N, C), target descriptor maps (B*W, C, h, w)): what the descriptor loss
-    # (network.losses.radar_descriptor_loss) classifies the true target cell with
-    match_descriptors: tuple[torch.Tensor, torch.Tensor] | None = None
 
 
 @dataclass
@@ -159,105 +50,69 @@ class MatchEvidence:
         return (self.kp_score, self.pseudo_score, self.similarity, self.spread_m, self.lse, self.in_range)
 
 
+@dataclass
+class RadarMatches:
+    """Correspondences of the ``N`` keypoints of scan k in scan k+1, per frame."""
+
+    keypoints_m: torch.Tensor  # (B, W, N, 2) keypoints of scan k, [x, y] in its radar frame [m]
+    pseudo_m: torch.Tensor  # (B, W, N, 2) their matches in scan k+1's radar frame [m]
+    weights: torch.Tensor  # (B, W, N) the weight of each match in the encoder's pose fit
+    evidence: MatchEvidence
+
+
+# the names of the plain tensors of a RadarFrames (what the heads stage caches)
+_POSE, _KEYPOINTS, _PSEUDO, _WEIGHTS = "pose_aux", "keypoints_m", "pseudo_m", "match_weights"
+
+
+@dataclass
+class RadarFrames:
+    """A radar encoder's output for a window of ``W`` frames (module docstring)."""
+
+    feature: torch.Tensor  # (B, W, feature_dim)
+    pose: torch.Tensor | None = None  # (B, W, 3) [t_x, t_y, yaw] of T_k_k1, radar frame
+    matches: RadarMatches | None = None
+    last_scan: Any = None  # the encoder's encoding of scan W, passed back as ``first``
+
+    def tensors(self) -> dict[str, torch.Tensor]:
+        """``pose`` and ``matches`` as plain named tensors (empty without them)."""
+        out: dict[str, torch.Tensor] = {}
+        if self.pose is not None:
+            out[_POSE] = self.pose
+        if self.matches is not None:
+            m = self.matches
+            out.update({_KEYPOINTS: m.keypoints_m, _PSEUDO: m.pseudo_m, _WEIGHTS: m.weights})
+            out.update({f.name: getattr(m.evidence, f.name) for f in fields(MatchEvidence)})
+        return out
+
+    @classmethod
+    def from_tensors(cls, feature: torch.Tensor, tensors: dict[str, torch.Tensor]) -> RadarFrames:
+        """The inverse of :meth:`tensors` (other keys of ``tensors`` are ignored)."""
+        matches = None
+        if _KEYPOINTS in tensors:
+            evidence = MatchEvidence(*(tensors[f.name] for f in fields(MatchEvidence)))
+            matches = RadarMatches(tensors[_KEYPOINTS], tensors[_PSEUDO], tensors[_WEIGHTS], evidence)
+        return cls(feature=feature, pose=tensors.get(_POSE), matches=matches)
+
+
 class RadarEncoder(nn.Module):
-    """Under the Radar + post-processor -> radar feature and auxiliary SVD pose."""
+    """The base of every radar encoder (module docstring).
 
-    def __init__(self, cfg: ModelConfig) -> None:
-        super().__init__()
-        self.cfg = cfg
-        desc_channels = sum(cfg.radar_unet_channels)
-        row_dim = cfg.radar_desc_proj_channels + 3  # [Δdesc, Δx, Δy, Δθ]
-        self.unet = RadarUNet(tuple(cfg.radar_unet_channels))
-        self.desc_proj = nn.Conv2d(desc_channels, cfg.radar_desc_proj_channels, 1)
-        self.post_fc = nn.Linear(cfg.radar_keypoints * row_dim, cfg.radar_feature_dim)
+    Subclasses set :attr:`name` (the ``model.radar_encoder`` value), :attr:`gives_matches` and
+    ``feature_dim`` (in ``__init__``), and implement :meth:`forward`.
+    """
 
-    def encode_scans(self, scans: torch.Tensor) -> ScanEncoding:
-        """Steps 1-2 for ``(N, 1, P, P)`` scans."""
-        side = self.cfg.radar_px
-        pyramid, det_logits, scores = self.unet(scans)
-        desc = descriptor_map(pyramid, side // self.cfg.radar_match_stride)  # (N, C, h, w)
-        return ScanEncoding(desc=desc, desc_small=self.desc_proj(desc), det_logits=det_logits, scores=scores)
+    name: ClassVar[str] = ""
+    gives_matches: ClassVar[bool] = False
+    feature_dim: int
 
-    def forward(self, radar: torch.Tensor, first: ScanEncoding | None = None) -> RadarEncoding:
-        """Args: radar ``(B, W+1, 1, P, P)`` cartesian scans in [0, 1]; ``first``: the encoding
-        of ``radar[:, 0]`` when the caller already has it (the previous window's ``last_scan``),
-        which is then not encoded again."""
-        cfg = self.cfg
-        side = cfg.radar_px
-        check_shape("radar", radar, (None, None, 1, side, side), "(B, W+1, 1, P, P)")
-        batch, n_scans = radar.shape[:2]
-        n_frames = n_scans - 1
-        if n_frames < 1:
-            raise ValueError(f"radar: expected at least 2 scans (W+1 >= 2), got {n_scans}")
+    def forward(self, radar: torch.Tensor, first: Any = None) -> RadarFrames:  # pragma: no cover - abstract
+        """Args: radar ``(B, W+1, 1, P, P)`` cartesian scans in [0, 1]; ``first``: the
+        ``last_scan`` of the previous window when it is ``radar[:, 0]`` (then not encoded again)."""
+        raise NotImplementedError
 
-        # 1-2. UNet and descriptors, each scan once
-        if first is None:
-            enc = self.encode_scans(radar.reshape(batch * n_scans, 1, side, side))
-        else:
-            if first.det_logits.shape[0] != batch:
-                raise ValueError(f"radar: the cached first scan has batch {first.det_logits.shape[0]}, "
-                                 f"expected {batch}")
-            rest = self.encode_scans(radar[:, 1:].reshape(batch * n_frames, 1, side, side))
-            enc = ScanEncoding(*(
-                torch.cat([a[:, None], b.reshape(batch, n_frames, *b.shape[1:])], dim=1).flatten(0, 1)
-                for a, b in zip(first.fields(), rest.fields())
-            ))
-        desc, desc_small, det_logits, scores = enc.fields()
-        kp_uv, kp_score = spatial_softmax_keypoints(det_logits, scores, cfg.radar_patch_px)
-
-        def src(x: torch.Tensor) -> torch.Tensor:  # scans 0..W-1 -> (B*W, ...)
-            return x.reshape(batch, n_scans, *x.shape[1:])[:, :-1].reshape(batch * n_frames, *x.shape[1:])
-
-        def tgt(x: torch.Tensor) -> torch.Tensor:  # scans 1..W -> (B*W, ...)
-            return x.reshape(batch, n_scans, *x.shape[1:])[:, 1:].reshape(batch * n_frames, *x.shape[1:])
-
-        def last(x: torch.Tensor) -> torch.Tensor:  # scan W -> (B, ...)
-            return x.reshape(batch, n_scans, *x.shape[1:])[:, -1]
-
-        # 3. keypoints of scan k matched into scan k+1
-        kp_uv, kp_score = src(kp_uv), src(kp_score)
-        desc_kp = F.normalize(sample_at(src(desc), kp_uv, side), dim=-1)
-        match = softmax_match(
-            desc_kp, tgt(desc), cfg.radar_match_stride, cfg.radar_match_temperature, cfg.radar_match_chunk,
-            with_stats=True,
-        )
-        pseudo_uv = match[..., :2]
-        desc_pseudo = F.normalize(sample_at(tgt(desc), pseudo_uv, side), dim=-1)
-
-        # 4. match weights from scores and descriptor similarity
-        pseudo_score = sample_at(tgt(scores), pseudo_uv, side)[..., 0]
-        similarity = 0.5 * (1.0 + (desc_kp * desc_pseudo).sum(-1))
-        weights = kp_score * pseudo_score * similarity  # (B*W, N)
-
-        # 5. weighted SVD: p_k = R p_k1 + t  (T_k_k1, radar frame)
-        kp_m = pixel_to_metres(kp_uv, side, cfg.radar_res_m)
-        pseudo_m = pixel_to_metres(pseudo_uv, side, cfg.radar_res_m)
-        if cfg.radar_max_range_m > 0:  # no returns beyond the sensor's range: no keypoints there
-            in_range = (kp_m.norm(dim=-1) <= cfg.radar_max_range_m).to(weights.dtype)
-            weights = weights * in_range
-        else:
-            in_range = torch.ones_like(weights)
-        pose_aux = weighted_kabsch_2d(pseudo_m, kp_m, weights)
-
-        # 6. post-processor rows [Δdesc, Δx, Δy, Δθ] -> flatten -> FC
-        delta_desc = sample_at(tgt(desc_small), pseudo_uv, side) - sample_at(src(desc_small), kp_uv, side)
-        delta_m = pseudo_m - kp_m
-        delta_theta = safe_atan2(delta_m[..., 1], delta_m[..., 0])
-        rows = torch.cat([delta_desc, delta_m, delta_theta[..., None]], dim=-1)  # (B*W, N, c_red+3)
-        feature = self.post_fc(rows.flatten(1))
-
-        n_kp = cfg.radar_keypoints
-        return RadarEncoding(
-            feature=feature.reshape(batch, n_frames, -1),
-            pose_aux=pose_aux.reshape(batch, n_frames, 3),
-            keypoints_uv=kp_uv.reshape(batch, n_frames, n_kp, 2),
-            pseudo_uv=pseudo_uv.reshape(batch, n_frames, n_kp, 2),
-            keypoints_m=kp_m.reshape(batch, n_frames, n_kp, 2),
-            pseudo_m=pseudo_m.reshape(batch, n_frames, n_kp, 2),
-            match_weights=weights.reshape(batch, n_frames, n_kp),
-            last_scan=ScanEncoding(*(last(x) for x in enc.fields())),
-            evidence=MatchEvidence(*(x.reshape(batch, n_frames, n_kp) for x in (
-                kp_score, pseudo_score, similarity, (match[..., 2] + 1e-6).sqrt() * cfg.radar_res_m,
-                match[..., 3], in_range))),
-            match_descriptors=(desc_kp, tgt(desc)),
-        )
+    def auxiliary_loss(self, frames: RadarFrames, radar_target: torch.Tensor) -> torch.Tensor | None:
+        """The encoder's own training term against the true motion ``radar_target`` ``(B, W, 3)``
+        ``[t_x, t_y, yaw]`` of ``T_k_k1`` (weighted by ``train.aux_radar_descriptor_weight``);
+        None when it has none."""
+        del frames, radar_target
+        return None

@@ -50,8 +50,10 @@ class TrainConfig:
     aux_radar_inlier_weight: weight of the radar inlier classification loss
         (``network.inliers.inlier_loss``, each match against the true motion's label); used only
         by a model with ``pose_prior=imu_radar`` and ``data.pose_frame=radar``.
-    aux_radar_descriptor_weight: weight of the matcher's target-cell cross-entropy
-        (``network.losses.radar_descriptor_loss``, Under the Radar / HERO style; full stage only).
+    aux_radar_descriptor_weight: weight of the radar encoder's own loss
+        (``RadarEncoder.auxiliary_loss``; Under the Radar's is the matcher's target-cell
+        cross-entropy, ``network.radar_encoders.under_the_radar.radar_descriptor_loss``, HERO
+        style; full stage only).
     stage: ``full`` trains the whole network end to end; ``heads`` runs the (frozen) encoders
         once over the data and trains the fusion, temporal model, heads and radar inlier
         classifier on the cached encodings (``hybrid/train/heads_stage.py``), ~1000x cheaper per

@@ -26,12 +26,13 @@ from hybrid.config import Config
 from hybrid.data.dataset import FrameWindowDataset, collate
 from hybrid.engine.inference import consecutive_runs
 from hybrid.errors import DataError
-from hybrid.train.validation import sequence_entry, summarise
+from hybrid.train.validation import score, sequence_entry, summarise
 from network.losses import raci_loss
 from network.prior import frame_dt_from_stamps
 from network.radar_correlation import CorrelationFit
-from network.radar_encoder import MatchEvidence, RadarEncoding
-from network.raci_net import FrameFeatures, RaciNet, StreamCache
+from network.outputs import FrameFeatures, StreamCache
+from network.radar_encoder import RadarFrames
+from network.raci_net import RaciNet
 
 log = logging.getLogger(__name__)
 
@@ -48,7 +49,7 @@ class EncodedWindows:
     frame_dt_s: torch.Tensor  # (M, W)
     R_pose_body: torch.Tensor  # (M, 3, 3)
     target: torch.Tensor  # (M, W, 6)
-    radar: dict[str, torch.Tensor]  # keypoints_m, pseudo_m, pose_aux, evidence fields (M, W, ...)
+    radar: dict[str, torch.Tensor]  # RadarFrames.tensors() and the correlation fit (M, W, ...)
 
     def __len__(self) -> int:
         return int(self.target.shape[0])
@@ -61,14 +62,7 @@ class EncodedWindows:
         )
 
     def frame_features(self) -> FrameFeatures:
-        radar = None
-        if self.radar:
-            r = self.radar
-            evidence = MatchEvidence(*(r[f.name] for f in fields(MatchEvidence)))
-            empty = torch.zeros(0)
-            radar = RadarEncoding(feature=self.features["radar"], pose_aux=r["pose_aux"], keypoints_uv=empty,
-                                  pseudo_uv=empty, keypoints_m=r["keypoints_m"], pseudo_m=r["pseudo_m"],
-                                  match_weights=r["match_weights"], last_scan=None, evidence=evidence)
+        radar = RadarFrames.from_tensors(self.features["radar"], self.radar) if "radar" in self.features else None
         correlation = None
         if "correlation_translation" in self.radar:
             correlation = CorrelationFit(self.radar["correlation_translation"], self.radar["correlation_quality"])
@@ -97,10 +91,7 @@ def encode_batch(model: RaciNet, batch: dict[str, Any], cache: StreamCache | Non
                                  batch["radar_valid"], cache, frame_dt_s, batch["R_pose_body"])
     radar: dict[str, torch.Tensor] = {}
     if frames.radar is not None:
-        r = frames.radar
-        radar = {"keypoints_m": r.keypoints_m, "pseudo_m": r.pseudo_m, "pose_aux": r.pose_aux,
-                 "match_weights": r.match_weights}
-        radar.update({f.name: getattr(r.evidence, f.name) for f in fields(MatchEvidence)})
+        radar = dict(frames.radar.tensors())
     if frames.radar_correlation is not None:
         radar["correlation_translation"] = frames.radar_correlation.translation
         radar["correlation_quality"] = frames.radar_correlation.quality
@@ -186,7 +177,7 @@ def _predict(model: RaciNet, enc: EncodedWindows, state=None):
 
 @torch.no_grad()
 def validate_encoded(model: RaciNet, cfg: Config, sequences: list[EncodedSequence]) -> dict[str, Any]:
-    """The full trainer's validation numbers (``trainer.validate``) from cached encodings."""
+    """The full trainer's validation numbers (``validation.validate``) from cached encodings."""
     model.eval()
     per_seq = []
     for seq in sequences:
@@ -264,12 +255,10 @@ def train_heads(model: RaciNet, cfg: Config, train: EncodedWindows, val: list[En
         if val:
             record["val"] = validate_encoded(model, cfg, val)
         v = record.get("val", {})
-        score = next((float(v[k]) for k in ("t_err_pct", "frame_t_rmse_m") if k in v and math.isfinite(v[k])),
-                     record["loss"].get("total", math.inf))
-        record["score"] = score
+        record["score"] = score(v, record["loss"].get("total", math.inf))
         history.append(record)
-        is_best = score < best
-        best = min(best, score)
+        is_best = record["score"] < best
+        best = min(best, record["score"])
         save(epoch + 1, {"history": history, "best_score": best}, is_best)
         log.info("heads epoch %d/%d loss %.4g (%s) %.0f windows/s%s", epoch + 1, tc.epochs,
                  record["loss"].get("total", float("nan")), "nll" if use_nll else "mse", record["samples_per_s"],

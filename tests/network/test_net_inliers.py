@@ -8,7 +8,8 @@ from network.config import ModelConfig
 from network.inliers import InlierClassifier, consensus_mode, inlier_labels, inlier_loss, translation_votes
 from network.kabsch import position_in_next_scan
 from network.keypoints import softmax_match
-from network.radar_encoder import MatchEvidence, RadarEncoder
+from network.radar_encoder import MatchEvidence
+from network.radar_encoders.under_the_radar import UnderTheRadar
 
 MOTION = torch.tensor([[1.8, -0.3, 0.05]])  # T_k_k1 [t_x, t_y, yaw]
 
@@ -106,18 +107,18 @@ def test_encoder_range_mask_zeroes_the_far_keypoints():
     cfg = ModelConfig(radar_px=64, radar_res_m=1.0, radar_patch_px=16, radar_unet_channels=(4, 8),
                       radar_match_chunk=0, radar_desc_proj_channels=2, radar_feature_dim=8,
                       radar_max_range_m=30.0, use_camera=False)
-    enc = RadarEncoder(cfg)
+    enc = UnderTheRadar(cfg)
     out = enc(torch.rand(1, 2, 1, 64, 64))
-    far = out.keypoints_m.norm(dim=-1) > 30.0
+    far = out.matches.keypoints_m.norm(dim=-1) > 30.0
     assert far.any() and (~far).any()
-    assert out.match_weights[far].eq(0).all() and out.evidence.in_range[far].eq(0).all()
-    assert out.match_weights[~far].gt(0).all()
+    assert out.matches.weights[far].eq(0).all() and out.matches.evidence.in_range[far].eq(0).all()
+    assert out.matches.weights[~far].gt(0).all()
 
 
 def test_descriptor_loss_is_small_at_the_true_cell_and_large_elsewhere():
     from network.kabsch import metres_to_pixel, pixel_to_metres
     from network.keypoints import sample_at
-    from network.losses import radar_descriptor_loss
+    from network.radar_encoders.under_the_radar import radar_descriptor_loss
 
     uv = torch.tensor([[[3.0, 4.0], [10.5, 2.0]]])
     torch.testing.assert_close(metres_to_pixel(pixel_to_metres(uv, 16, 0.5), 16, 0.5), uv)

@@ -7,7 +7,7 @@ import torch.nn.functional as F
 
 from network.keypoints import pixel_grid, sample_at, softmax_match, spatial_softmax_keypoints
 from network.kabsch import pixel_to_metres, safe_atan2, weighted_kabsch_2d
-from network.radar_encoder import RadarEncoder
+from network.radar_encoders.under_the_radar import UnderTheRadar
 
 
 def test_keypoint_lands_on_a_sharp_detector_peak():
@@ -82,19 +82,19 @@ def test_match_then_kabsch_gives_forward_motion_for_content_moving_down():
 
 def test_radar_encoder_outputs(tiny_cfg):
     cfg = tiny_cfg(radar_match_stride=2, radar_match_chunk=3)
-    enc = RadarEncoder(cfg)
+    enc = UnderTheRadar(cfg)
     out = enc(torch.rand(2, 3, 1, cfg.radar_px, cfg.radar_px, generator=torch.Generator().manual_seed(5)))
     n_kp = cfg.radar_keypoints
     assert out.feature.shape == (2, 2, cfg.radar_feature_dim)
     assert out.keypoints_uv.shape == out.pseudo_uv.shape == (2, 2, n_kp, 2)
-    assert (out.match_weights >= 0).all() and (out.match_weights <= 1).all()
+    assert (out.matches.weights >= 0).all() and (out.matches.weights <= 1).all()
     assert (out.pseudo_uv >= 0).all() and (out.pseudo_uv <= cfg.radar_px - 1).all()
 
 
 def test_radar_encoder_needs_two_scans(tiny_cfg):
     cfg = tiny_cfg()
     with pytest.raises(ValueError, match=r"radar: expected at least 2 scans \(W\+1 >= 2\), got 1"):
-        RadarEncoder(cfg)(torch.rand(1, 1, 1, cfg.radar_px, cfg.radar_px))
+        UnderTheRadar(cfg)(torch.rand(1, 1, 1, cfg.radar_px, cfg.radar_px))
 
 
 def test_safe_atan2_has_finite_gradient_at_zero():

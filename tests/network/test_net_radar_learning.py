@@ -7,7 +7,7 @@ import torch
 import torch.nn.functional as F
 
 from network.kabsch import pixel_to_metres, radar_match_loss, radar_svd_loss
-from network.radar_encoder import RadarEncoder
+from network.radar_encoders.under_the_radar import UnderTheRadar
 
 SIDE, MARGIN, MAX_SHIFT_PX = 32, 8, 3
 
@@ -33,18 +33,18 @@ def _shifted_pairs(n: int, res_m: float, g: torch.Generator) -> tuple[torch.Tens
 @pytest.mark.slow
 def test_radar_encoder_learns_translation_with_the_svd_loss(tiny_cfg):
     cfg = tiny_cfg(radar_px=SIDE, radar_patch_px=8, radar_unet_channels=(8, 16, 32), radar_match_temperature=0.01)
-    enc = RadarEncoder(cfg)
+    enc = UnderTheRadar(cfg)
     opt = torch.optim.Adam(enc.parameters(), lr=1e-3)
     g = torch.Generator().manual_seed(1)
     for _ in range(160):
         scans, target = _shifted_pairs(8, cfg.radar_res_m, g)
-        loss = radar_svd_loss(enc(scans).pose_aux, target)
+        loss = radar_svd_loss(enc(scans).pose, target)
         opt.zero_grad()
         loss.backward()
         opt.step()
     scans, target = _shifted_pairs(32, cfg.radar_res_m, torch.Generator().manual_seed(99))
     with torch.no_grad():
-        err_m = (enc(scans).pose_aux[..., :2] - target[..., :2]).abs().mean()
+        err_m = (enc(scans).pose[..., :2] - target[..., :2]).abs().mean()
     baseline_m = target[..., :2].abs().mean()  # predicting no motion (0.89 m); trained: ~0.09 m
     assert err_m < 0.3 * baseline_m, (err_m.item(), baseline_m.item())
 
@@ -55,7 +55,7 @@ def test_correspondence_loss_teaches_the_matcher(tiny_cfg):
     match, and the SVD pose (never supervised here) follows from the matches."""
     cfg = tiny_cfg(radar_px=SIDE, radar_patch_px=8, radar_unet_channels=(8, 16, 32), radar_match_temperature=0.01)
     half_m = 0.5 * SIDE * cfg.radar_res_m
-    enc = RadarEncoder(cfg)
+    enc = UnderTheRadar(cfg)
     opt = torch.optim.Adam(enc.parameters(), lr=1e-3)
     g = torch.Generator().manual_seed(1)
 
@@ -78,5 +78,5 @@ def test_correspondence_loss_teaches_the_matcher(tiny_cfg):
     dist_m = (ps_m - true_k1).norm(dim=-1)
     shift_m = target[..., :2].norm(dim=-1).mean()
     assert dist_m.median() < 0.3 * shift_m, (dist_m.median().item(), shift_m.item())
-    err_m = (out.pose_aux[..., :2] - target[..., :2]).abs().mean()
+    err_m = (out.pose[..., :2] - target[..., :2]).abs().mean()
     assert err_m < 0.3 * target[..., :2].abs().mean(), err_m.item()

@@ -5,7 +5,8 @@ import pytest
 
 from hybrid.cli import main
 from hybrid.errors import ConfigError, OutputError
-from hybrid.train.trainer import prepare_run_folder, train
+from hybrid.train.run_folder import prepare_run_folder
+from hybrid.train.trainer import train
 from tiny import tiny_config
 
 

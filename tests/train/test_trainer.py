@@ -62,9 +62,9 @@ def test_checkpoint_round_trip(tmp_path):
     assert not list(tmp_path.glob(".*tmp"))  # atomic: no temp file left behind
 
 
-def test_checkpoint_from_before_the_output_normalisation_loads(tmp_path):
-    """A state_dict without the head buffers (the session-1 checkpoints) loads with the defaults,
-    which are exactly the old heads; any other missing key is still an error."""
+def test_checkpoint_without_the_output_normalisation_loads(tmp_path):
+    """A state_dict without the head buffers loads with their neutral defaults (mean 0, std 1,
+    offset 0: heads without output scaling); any other missing key is still an error."""
     cfg = tiny_config()
     model = RaciNet(cfg.model)
     state = {k: v for k, v in model.state_dict().items()
@@ -160,7 +160,7 @@ def _saved(tmp_path, name, cfg, seed):
 
 
 def test_init_from_copies_only_the_named_modules(tmp_path):
-    from hybrid.train.trainer import init_modules_from
+    from hybrid.train.model_setup import init_modules_from
 
     imu_cfg = tiny_config(model={"use_radar": False, "use_camera": False})
     imu_model, imu_path = _saved(tmp_path, "imu.pt", imu_cfg, seed=1)
@@ -177,7 +177,7 @@ def test_init_from_copies_only_the_named_modules(tmp_path):
 
 
 def test_init_from_errors(tmp_path):
-    from hybrid.train.trainer import init_modules_from
+    from hybrid.train.model_setup import init_modules_from
 
     _, other_path = _saved(tmp_path, "wide.pt", tiny_config(model={"imu_hidden_dim": 12}), seed=1)
     with pytest.raises(CheckpointError, match=r"wide.pt: imu_encoder.lstm.weight_ih_l0 is \(48, 6\) in the "
@@ -319,7 +319,7 @@ def test_heads_stage_trains_only_the_blocks_after_the_encoders(tmp_path, tiny_da
             torch.testing.assert_close(after[key], before[key], atol=0, rtol=0)
     assert not torch.equal(after["temporal.lstm.weight_ih_l0"], before["temporal.lstm.weight_ih_l0"])
     # the cached validation equals the ordinary one on the written checkpoint
-    from hybrid.train.trainer import validate
+    from hybrid.train.validation import validate
     from hybrid.data.sequence import find_sequences
 
     model = RaciNet(cfg.model)
