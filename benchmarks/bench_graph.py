@@ -27,7 +27,8 @@ from graphs.smoother import (BatchSmoother, IncrementalSmoother, InitialState, b
                              marginal_pose_covariances, solve_batch)
 from hybrid.constants import GRAVITY_MPS2, RADAR_HZ  # noqa: E402
 from hybrid.geometry import compose_relative  # noqa: E402
-from hybrid.metrics import kitti_metrics, nees  # noqa: E402
+from hybrid.kitti import kitti_metrics  # noqa: E402
+from hybrid.nees import nees  # noqa: E402
 from hybrid.trajectory import Trajectory  # noqa: E402
 
 BUDGET_MS = 1000.0 / RADAR_HZ

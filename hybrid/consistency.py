@@ -1,7 +1,7 @@
 """Consistency of the estimates against ground truth (evaluation only): are the covariances right?
 
 Two views, both reduced by the one definition of NEES and 1σ/2σ coverage,
-:func:`hybrid.metrics.consistency`:
+:func:`hybrid.nees.consistency`:
 
 * the smoothed marginals (:func:`pose_consistency`): the pose error of every state against its
   6x6 marginal, in GTSAM's tangent order ``[rot, trans]`` (body frame);
@@ -20,7 +20,7 @@ from graphs.types import SmootherResult
 from hybrid.bridge import swap_blocks
 from hybrid.engine.sources import RelativePoses
 from hybrid.geometry import inverse, se3_log
-from hybrid.metrics import consistency
+from hybrid.nees import consistency
 
 UNDEFINED = {"nees": float("nan"), "cov_1sigma": float("nan"), "cov_2sigma": float("nan")}
 

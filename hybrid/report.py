@@ -5,7 +5,8 @@ import math
 from typing import Any, Iterable, Mapping, Sequence
 
 from hybrid.errors import DataError
-from hybrid.metrics import KittiResult, ProtocolResult
+from hybrid.kitti import KittiResult
+from hybrid.metrics import ProtocolResult
 
 
 def _fmt(value: Any, digits: int = 3) -> str:

@@ -148,7 +148,7 @@ def test_real_motion_network_noise_gives_consistent_marginals(boreas_demo):
     from graphs.smoother import BatchSmoother, InitialState
     from graphs.types import GnssFix
     from hybrid.geometry import pose_to_vec
-    from hybrid.metrics import nees
+    from hybrid.nees import nees
 
     t_us, T_enu_r, T_enu_b, T_b_r = _real_radar_motion(boreas_demo)
     cfg = GraphConfig(solver=SolverKind.BATCH)

@@ -1,4 +1,5 @@
-"""Tests of hybrid/metrics.py: pyboreas-compatible KITTI metric, ATE, RPE, NEES."""
+"""Tests of the metrics: pyboreas-compatible KITTI drift (hybrid/kitti.py, hybrid/protocols.py), ATE,
+RPE (hybrid/trajectory_errors.py), NEES (hybrid/nees.py) and the result record (hybrid/metrics.py)."""
 from __future__ import annotations
 
 import json
@@ -14,9 +15,11 @@ from hybrid.errors import DataError, SyncError
 from hybrid.geometry import boreas_rotation, compose_relative, inverse, make_pose, rot_x, rot_z, so3_exp
 from hybrid.data.poses import read_pose_csv
 from hybrid.geometry import boreas_angles
-from hybrid.metrics import (ate, consistency, evaluate_prediction_file, evaluate_trajectory, flatten_2d,
-                            in_protocol_frame,
-                            has_kitti_segments, kitti_metrics, load_ground_truth, nees, rpe, segment_errors, umeyama_se3)
+from hybrid.kitti import has_kitti_segments, kitti_metrics, segment_errors
+from hybrid.metrics import evaluate_prediction_file, evaluate_trajectory
+from hybrid.nees import consistency, nees
+from hybrid.protocols import flatten_2d, in_protocol_frame, load_ground_truth
+from hybrid.trajectory_errors import ate, rpe, umeyama_se3
 from hybrid.trajectory import Trajectory, read_frame, read_tum, write_boreas_odometry
 
 DEMO = Path("/work/shared/boreas-demo")

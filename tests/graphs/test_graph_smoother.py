@@ -14,7 +14,8 @@ from graphs.smoother import BatchSmoother, IncrementalSmoother, InitialState, ru
 from graphs.types import GnssFix, ImuSamples, RelativePoseMeasurement
 from hybrid.constants import GRAVITY_MPS2
 from hybrid.geometry import compose_relative, make_pose
-from hybrid.metrics import kitti_metrics, nees
+from hybrid.kitti import kitti_metrics
+from hybrid.nees import nees
 from hybrid.trajectory import Trajectory
 
 CFG = GraphConfig()
