@@ -23,8 +23,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "graphs")
 from graph_truth import gnss_fixes, make_truth, perturbed_init, pose_errors  # noqa: E402
 
 from graphs.config import GnssAttach, GraphConfig, SolverKind  # noqa: E402
-from graphs.smoother import (BatchSmoother, IncrementalSmoother, InitialState, build_graph,  # noqa: E402
-                             marginal_pose_covariances, solve_batch)
+from graphs.batch import BatchSmoother, build_graph, marginal_pose_covariances, solve_batch  # noqa: E402
+from graphs.incremental import IncrementalSmoother  # noqa: E402
+from graphs.initial_state import InitialState  # noqa: E402
 from hybrid.constants import GRAVITY_MPS2, RADAR_HZ  # noqa: E402
 from hybrid.geometry import compose_relative  # noqa: E402
 from hybrid.kitti import kitti_metrics  # noqa: E402

@@ -29,7 +29,8 @@ import numpy as np
 from hybrid.data.sequence import BoreasSequence
 from hybrid.sim.calibration import sim_calibration
 from hybrid.sim.config import SimConfig, sensor_rng
-from hybrid.sim.writer import ROUTE_HZ, make_motion, parse_trajectory_spec, simulate_sequence
+from hybrid.sim.trajectory_spec import make_motion, parse_trajectory_spec
+from hybrid.sim.writer import ROUTE_HZ, simulate_sequence
 
 TARGET_S = 60.0
 

@@ -26,7 +26,8 @@ from hybrid.baselines.radar_icp import odometry, relative_pose_errors
 from hybrid.constants import WEATHERS
 from hybrid.geometry import inverse
 from hybrid.sim.calibration import sim_calibration
-from hybrid.sim.camera import CameraSimulator, motion_flow, tracked_flow_error
+from hybrid.sim.camera import CameraSimulator
+from hybrid.sim.camera_flow import motion_flow, tracked_flow_error
 from hybrid.sim.config import sensor_rng
 from hybrid.sim.motion import Motion
 from hybrid.sim.radar import RadarSimulator

@@ -19,7 +19,7 @@ same offset at every fix, while outliers scatter), with an offset the odometry c
 its sigmas). A number of rejections alone never re-acquires: a burst of outliers, however long,
 stays out, and so does a receiver that jumps far or walks away along the drive.
 
-Used by :class:`graphs.smoother.IncrementalSmoother` (the streaming estimator and the ISAM2
+Used by :class:`graphs.incremental.IncrementalSmoother` (the streaming estimator and the ISAM2
 pass that starts a batch solve) and by the batch smoother's posterior gate.
 """
 from __future__ import annotations

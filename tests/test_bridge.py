@@ -130,7 +130,8 @@ def test_real_radar_relative_poses_compose_to_the_body_trajectory(boreas_demo):
     """40 s of real Boreas radar ground truth through the bridge: the smoothed body trajectory
     is the Applanix one, ``T_enu_radar @ inv(T_applanix_radar)``."""
     from graphs.config import GraphConfig, SolverKind
-    from graphs.smoother import BatchSmoother, InitialState
+    from graphs.batch import BatchSmoother
+    from graphs.initial_state import InitialState
     from hybrid.geometry import pose_to_vec
 
     t_us, T_enu_r, T_enu_b, T_b_r = _real_radar_motion(boreas_demo)
@@ -145,7 +146,8 @@ def test_real_motion_network_noise_gives_consistent_marginals(boreas_demo):
     """Noise drawn in the network's [t, rpy] space, mapped by the bridge, smoothed with 1 Hz
     GNSS: the marginal pose covariances are consistent (mean NEES over 6 seeds in [3, 12])."""
     from graphs.config import GraphConfig, SolverKind
-    from graphs.smoother import BatchSmoother, InitialState
+    from graphs.batch import BatchSmoother
+    from graphs.initial_state import InitialState
     from graphs.types import GnssFix
     from hybrid.geometry import pose_to_vec
     from hybrid.nees import nees

@@ -196,7 +196,9 @@ def test_no_module_imports_a_private_name_of_another():
 
 
 def test_the_parser_sees_the_imports():
-    """The parser itself: a top-level, a lazy (inside a function) and a relative-free import of
-    hybrid/cli.py are all found."""
+    """The parser itself: the top-level imports of hybrid/cli/__init__.py and the lazy ones
+    (inside functions) of hybrid/cli/commands.py are all found."""
     targets = {_project(imp) for imp, _, _ in _imports("hybrid.cli")}
-    assert {"hybrid.errors", "hybrid.pipeline.run_sequence", "hybrid.pipeline.evaluate"} <= targets
+    assert {"hybrid.errors", "hybrid.cli.parser"} <= targets
+    targets = {_project(imp) for imp, _, _ in _imports("hybrid.cli.commands")}
+    assert {"hybrid.cli.args", "hybrid.pipeline.run_sequence", "hybrid.pipeline.evaluate"} <= targets

@@ -18,7 +18,8 @@ from typing import Optional
 import numpy as np
 
 from graphs.config import GraphConfig
-from graphs.smoother import IncrementalSmoother, InitialState
+from graphs.incremental import IncrementalSmoother
+from graphs.initial_state import InitialState
 from graphs.types import GnssFix, ImuSamples, RelativePoseMeasurement, SmootherResult, StateEstimate
 from hybrid.bridge import adjoint, tangent_cov_to_network
 from hybrid.constants import US_PER_S

@@ -16,7 +16,8 @@ import numpy as np
 
 from graphs.config import GraphConfig, SolverKind
 from graphs.factors import scaled_covariance
-from graphs.smoother import InitialState, run_smoother
+from graphs.initial_state import InitialState
+from graphs.smoother import run_smoother
 from graphs.types import GnssFix, ImuSamples, RelativePoseMeasurement, SmootherResult
 from hybrid.bridge import network_to_measurement
 from hybrid.constants import GRAVITY_MPS2, US_PER_S

@@ -34,7 +34,8 @@ from hybrid.data.radar import RadarScan
 from hybrid.errors import SimulationError
 from hybrid.sim.sensor_config import RadarSimConfig
 from hybrid.sim.weather import WeatherParams
-from hybrid.sim.world import World, box_corners_xy
+from hybrid.sim.world import World
+from hybrid.sim.world_layout import box_corners_xy
 
 PoseFn = Callable[[np.ndarray], np.ndarray]
 

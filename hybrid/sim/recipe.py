@@ -38,7 +38,8 @@ from hybrid.data.fileio import write_text_atomic
 from hybrid.errors import ConfigError, SimulationError
 from hybrid.sim.config import SimConfig
 from hybrid.sim.faults import parse_fault_specs
-from hybrid.sim.writer import parse_trajectory_spec, sequence_name, simulate_sequence
+from hybrid.sim.trajectory_spec import parse_trajectory_spec, sequence_name
+from hybrid.sim.writer import simulate_sequence
 
 DATASET_FILE = "dataset.yaml"
 _SPLIT_NAME_CHARS = set("abcdefghijklmnopqrstuvwxyz0123456789_-")

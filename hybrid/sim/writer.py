@@ -29,10 +29,8 @@ from __future__ import annotations
 
 import logging
 import os
-import re
 import shutil
 import tempfile
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -44,20 +42,20 @@ from hybrid import __version__
 from hybrid.configio import to_dict
 from hybrid.constants import GT_HZ, IMU_HZ
 from hybrid.data.calib import Calibration, write_calibration
-from hybrid.data.camera import write_camera_png
 from hybrid.data.fileio import write_text_atomic
 from hybrid.data.gnss import write_gnss_csv
 from hybrid.data.imu import ImuData, write_imu_csv
 from hybrid.data.poses import PoseTable, write_pose_csv
-from hybrid.data.radar import RadarScan, encode_radar_png
 from hybrid.errors import SimulationError
 from hybrid.sim.calibration import sim_calibration
 from hybrid.sim.config import BlackoutMode, FaultConfig, SimConfig, sensor_rng
 from hybrid.sim.faults import (camera_blackout, check_fault_times, corrupt_index, dropped_radar_scans,
                                imu_keep, jitter_stamps, truncate_file)
+from hybrid.sim.frame_render import RenderJob, render_frames
 from hybrid.sim.gnss import simulate_gnss
 from hybrid.sim.imu import simulate_imu
 from hybrid.sim.motion import Motion
+from hybrid.sim.trajectory_spec import TrajectorySpec, make_motion, parse_trajectory_spec, sequence_name
 
 log = logging.getLogger(__name__)
 
@@ -66,75 +64,6 @@ CAMERA_PHASE_US = 50_000  # first camera exposure centre after the piece start [
 LIDAR_PHASE_US = 20_000  # first lidar pose after the piece start [us]
 ROUTE_HZ = 5.0  # pose rate of the route handed to World.generate [Hz]
 
-
-# --- trajectory specs ---------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class TrajectorySpec:
-    """``boreas-demo:SEQ:START_M:LENGTH_M`` or ``procedural[:LENGTH_M]``."""
-
-    kind: str  # "boreas-demo" | "procedural"
-    length_m: float
-    seq: str = ""
-    start_m: float = 0.0
-
-    def __str__(self) -> str:
-        if self.kind == "procedural":
-            return f"procedural:{self.length_m:g}"
-        return f"boreas-demo:{self.seq}:{self.start_m:g}:{self.length_m:g}"
-
-    @property
-    def tag(self) -> str:
-        """Short file-name-safe form, e.g. ``proc1000`` or ``demo20210805-500-1000``."""
-        if self.kind == "procedural":
-            return f"proc{self.length_m:g}"
-        date = re.sub(r"[^0-9]", "", self.seq)[:8]
-        return f"demo{date}-{self.start_m:g}-{self.length_m:g}"
-
-
-DEFAULT_PROCEDURAL_M = 1000.0
-
-
-def parse_trajectory_spec(spec: str) -> TrajectorySpec:
-    """Parse a trajectory spec string.
-
-    Raises:
-        SimulationError: unknown kind, wrong number of fields, non-numeric or non-positive lengths.
-    """
-    valid = "boreas-demo:SEQ:START_M:LENGTH_M or procedural[:LENGTH_M]"
-    parts = str(spec).strip().split(":")
-    try:
-        if parts[0] == "procedural" and len(parts) in (1, 2):
-            length = float(parts[1]) if len(parts) == 2 else DEFAULT_PROCEDURAL_M
-            if not length > 0:
-                raise ValueError("length")
-            return TrajectorySpec("procedural", length)
-        if parts[0] == "boreas-demo" and len(parts) == 4:
-            start, length = float(parts[2]), float(parts[3])
-            if not (start >= 0 and length > 0):
-                raise ValueError("range")
-            return TrajectorySpec("boreas-demo", length, parts[1], start)
-    except ValueError as err:
-        raise SimulationError(f"trajectory spec {spec!r}: lengths must be numbers, START_M >= 0 "
-                              f"and LENGTH_M > 0 [m]; expected {valid}") from err
-    raise SimulationError(f"trajectory spec {spec!r}: expected {valid}")
-
-
-def make_motion(spec: TrajectorySpec | str, seed: int, demo_root: str | Path | None = None) -> Motion:
-    """The :class:`Motion` of a trajectory spec (procedural drives depend on ``seed``)."""
-    spec = parse_trajectory_spec(spec) if isinstance(spec, str) else spec
-    if spec.kind == "procedural":
-        return Motion.procedural(seed, spec.length_m)
-    return Motion.from_boreas_demo(spec.seq, spec.start_m, spec.length_m, demo_root)
-
-
-def sequence_name(spec: TrajectorySpec | str, weather: str, seed: int) -> str:
-    """Folder name ``boreas-sim-<weather>-<trajectory tag>-s<seed>``."""
-    spec = parse_trajectory_spec(spec) if isinstance(spec, str) else spec
-    return f"boreas-sim-{weather}-{spec.tag}-s{int(seed)}"
-
-
-# --- ground truth ---------------------------------------------------------------------------
 
 def sensor_pose_table(motion: Motion, t_us: np.ndarray, T_applanix_sensor: np.ndarray) -> PoseTable:
     """Ground truth of a sensor rigidly mounted at ``T_applanix_sensor`` at stamps ``t_us`` (N,).
@@ -150,104 +79,8 @@ def sensor_pose_table(motion: Motion, t_us: np.ndarray, T_applanix_sensor: np.nd
     return PoseTable(t_us, T_b @ T_applanix_sensor, vel, omega_b @ R_b_s)
 
 
-# --- per-sensor frame writers (run in the parent or in worker processes) ----------------------
-
-@dataclass(frozen=True)
-class _Job:
-    """What a worker needs to render frames; pickled once per worker process."""
-
-    root: Path
-    seed: int
-    motion: Motion
-    world: Any
-    weather: Any
-    cfg: SimConfig
-    calib: Calibration
-    K: np.ndarray
-    faults: FaultConfig
-
-
-_WORKER_JOB: _Job | None = None
-_WORKER_SIMS: dict[str, Any] = {}
-
-
-def _init_worker(job: _Job) -> None:
-    global _WORKER_JOB
-    _WORKER_JOB = job
-    _WORKER_SIMS.clear()
-
-
-def _simulator(job: _Job, sensor: str) -> Any:
-    if sensor not in _WORKER_SIMS:
-        if sensor == "radar":
-            from hybrid.sim.radar import RadarSimulator
-
-            _WORKER_SIMS[sensor] = RadarSimulator(job.world, job.cfg.radar, job.weather,
-                                                  job.calib.T_applanix_radar)
-        else:
-            from hybrid.sim.camera import CameraSimulator
-
-            _WORKER_SIMS[sensor] = CameraSimulator(job.world, job.cfg.camera, job.weather, job.K,
-                                                   job.calib.T_applanix_camera)
-    return _WORKER_SIMS[sensor]
-
-
-def _write_radar(job: _Job, k: int, t_first_us: int, offset_us: int) -> int:
-    """Render revolution ``k`` and write it; returns the written (reported) scan stamp."""
-    scan = _simulator(job, "radar").scan(job.motion.pose, int(t_first_us), sensor_rng(job.seed, "radar", k))
-    if offset_us:
-        scan = RadarScan.from_azimuths(scan.azimuth_t_us + offset_us, scan.encoder, scan.power,
-                                       scan.range_res_m, scan.valid)
-    encode_radar_png(job.root / "radar" / f"{scan.t_us}.png", scan)
-    return int(scan.t_us)
-
-
-def _write_camera(job: _Job, j: int, t_true_us: int, t_name_us: int, black: bool) -> None:
-    cfg = job.cfg.camera
-    if black:
-        rgb = np.zeros((cfg.height, cfg.width, 3), np.uint8)
-    else:
-        T_enu_camera = job.motion.pose(np.array([t_true_us]))[0] @ job.calib.T_applanix_camera
-        rgb = _simulator(job, "camera").render(T_enu_camera, int(t_true_us), sensor_rng(job.seed, "camera", j))
-    write_camera_png(job.root / "camera" / f"{t_name_us}.png", rgb)
-
-
-def _run_task(task: tuple[str, list[tuple]]) -> list[int]:
-    sensor, items = task
-    job = _WORKER_JOB
-    assert job is not None, "worker not initialised"
-    if sensor == "radar":
-        return [_write_radar(job, *it) for it in items]
-    for it in items:
-        _write_camera(job, *it)
-    return []
-
-
-def _render_frames(job: _Job, radar_items: list[tuple], camera_items: list[tuple],
-                   workers: int) -> list[int]:
-    """Write all radar and camera frames; returns the radar stamps in scan order."""
-    if workers <= 1:
-        _init_worker(job)
-        stamps = _run_task(("radar", radar_items))
-        _run_task(("camera", camera_items))
-        return stamps
-    # Interleaved chunks keep both sensors busy on every worker; results keep scan order.
-    n_chunks = 4 * workers
-    tasks = [("radar", radar_items[i::n_chunks]) for i in range(n_chunks)]
-    tasks += [("camera", camera_items[i::n_chunks]) for i in range(n_chunks)]
-    tasks = [t for t in tasks if t[1]]
-    with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker, initargs=(job,)) as ex:
-        results = list(ex.map(_run_task, tasks))
-    by_k: dict[int, int] = {}
-    for (sensor, items), res in zip(tasks, results):
-        if sensor == "radar":
-            by_k.update({it[0]: stamp for it, stamp in zip(items, res)})
-    return [by_k[it[0]] for it in radar_items]
-
-
-# --- the sequence ---------------------------------------------------------------------------
-
 def _imu_subset(imu: ImuData, keep: np.ndarray) -> ImuData:
+    """The samples of ``imu`` where ``keep``."""
     return ImuData(imu.t_us[keep], imu.omega[keep], imu.acc[keep], imu.frame, imu.gravity_included)
 
 
@@ -255,6 +88,7 @@ def _metadata(name: str, spec: TrajectorySpec, weather_name: str, strength: floa
               cfg: SimConfig, motion: Motion, faults: FaultConfig, weather: Any,
               n_radar: int, n_camera: int, dropped: list[int], corrupted: list[str],
               length_m: float) -> dict[str, Any]:
+    """``metadata.yaml``: what was simulated, with which settings, faults and weather."""
     return {
         "format": "boreas-sim",
         "name": name,
@@ -319,9 +153,7 @@ def simulate_sequence(out_dir: str | Path, trajectory_spec: str, weather: str, s
     motion = make_motion(spec, seed, demo_root)
     calib, K = sim_calibration(cfg.camera.width, cfg.camera.height)
     t0, t1 = motion.t0_us, motion.t1_us
-    radar_period_us = 1e6 / cfg.radar.hz
-    cam_period_us = 1e6 / cfg.camera.hz
-    n_radar = int(np.floor((t1 - t0) / radar_period_us))
+    n_radar = int(np.floor((t1 - t0) / (1e6 / cfg.radar.hz)))
     if n_radar < 6:
         raise SimulationError(f"trajectory {spec}: only {n_radar} radar revolutions fit in "
                               f"{(t1 - t0) * 1e-6:.2f} s; need >= 6 (use a longer piece)")
@@ -333,71 +165,19 @@ def simulate_sequence(out_dir: str | Path, trajectory_spec: str, weather: str, s
         for sub in ("applanix", "calib", "radar", "camera"):
             (tmp / sub).mkdir()
         write_calibration(tmp / "calib", calib)
-
-        # Radar: revolution k starts at t0 + k * period; dropped scans are never rendered.
-        dropped = sorted(dropped_radar_scans(n_radar, faults, sensor_rng(seed, "fault-radar-drop")))
-        t_first = t0 + np.round(np.arange(n_radar) * radar_period_us).astype(np.int64)
-        radar_offsets = jitter_stamps(np.zeros(n_radar, np.int64), radar_period_us, faults,
-                                      sensor_rng(seed, "fault-radar-jitter"))
-        radar_items = [(k, int(t_first[k]), int(radar_offsets[k])) for k in range(n_radar)
-                       if k not in dropped]
-
-        # Camera: exposure centres on a 10 Hz grid; blackouts black or absent.
-        half_exp_us = int(round(cfg.camera.exposure_s * 5e5))
-        t_cam = motion.stamps(cfg.camera.hz, t0 + CAMERA_PHASE_US, t1 - half_exp_us)
-        t_cam_name = jitter_stamps(t_cam, cam_period_us, faults, sensor_rng(seed, "fault-camera-jitter"))
-        black = camera_blackout((t_cam - t0) * 1e-6, faults)
-        camera_items = [(j, int(t_cam[j]), int(t_cam_name[j]), bool(black[j])) for j in range(len(t_cam))
-                        if not (black[j] and faults.camera_blackout_mode is BlackoutMode.MISSING)]
-
-        job = _Job(tmp, int(seed), motion, world, wx, cfg, calib, K, faults)
-        radar_stamps = np.asarray(_render_frames(job, radar_items, camera_items, workers), np.int64)
-        cam_written = np.array([it[2] for it in camera_items], np.int64)
-
-        corrupted: list[str] = []
-        for sensor, stamps in (("radar", radar_stamps), ("camera", cam_written)):
-            if sensor in faults.corrupt and len(stamps):
-                path = tmp / sensor / f"{int(stamps[corrupt_index(len(stamps))])}.png"
-                truncate_file(path)
-                corrupted.append(f"{sensor}/{path.name}")
-
-        # Ground truth at the written stamps (the radar's is its azimuth-199 stamp).
-        app = tmp / "applanix"
-        write_pose_csv(app / "radar_poses.csv",
-                       sensor_pose_table(motion, radar_stamps, calib.T_applanix_radar))
-        write_pose_csv(app / "camera_poses.csv",
-                       sensor_pose_table(motion, cam_written, calib.T_applanix_camera))
-        t_lidar = motion.stamps(cfg.lidar_hz, t0 + LIDAR_PHASE_US, t1)
-        write_pose_csv(app / "lidar_poses.csv",
-                       sensor_pose_table(motion, t_lidar, calib.T_applanix_lidar))
-        t_gt = motion.stamps(GT_HZ)
-        write_pose_csv(app / "gps_post_process.csv", sensor_pose_table(motion, t_gt, np.eye(4)))
-
-        # IMU (both files share one noise realisation) with gaps; GNSS with outages.
-        t_imu = motion.stamps(IMU_HZ)
-        imu = simulate_imu(motion, calib, cfg.imu, t_imu, sensor_rng(seed, "imu"), IMU_HZ)
-        keep = imu_keep((t_imu - t0) * 1e-6, faults)
-        write_imu_csv(app / "imu_raw.csv", _imu_subset(imu.raw, keep))
-        write_imu_csv(app / "imu.csv", _imu_subset(imu.applanix, keep))
-        if cfg.gnss.enabled:
-            write_gnss_csv(app / "gnss.csv", simulate_gnss(motion, cfg.gnss, sensor_rng(seed, "gnss")))
-
+        frames = _frame_items(motion, cfg, faults, seed, n_radar)
+        job = RenderJob(tmp, int(seed), motion, world, wx, cfg, calib, K, faults)
+        radar_stamps = np.asarray(render_frames(job, frames.radar, frames.camera, workers), np.int64)
+        cam_written = np.array([it[2] for it in frames.camera], np.int64)
+        corrupted = _corrupt_files(tmp, faults, radar_stamps, cam_written)
+        _write_ground_truth(tmp / "applanix", motion, calib, cfg, radar_stamps, cam_written)
+        _write_imu_and_gnss(tmp / "applanix", motion, calib, cfg, faults, seed)
         meta = _metadata(name, spec, weather, strength, seed, cfg, motion, faults, wx,
-                         len(radar_stamps), len(cam_written), dropped, corrupted,
+                         len(radar_stamps), len(cam_written), frames.dropped, corrupted,
                          motion.length_m())
         text = yaml.safe_dump(meta, sort_keys=False, default_flow_style=None, width=100)
         write_text_atomic(tmp / METADATA_FILE, text)
-
-        # mkdtemp/mkstemp create private 0700/0600 entries; a dataset is meant to be shared.
-        for path in (tmp, *tmp.rglob("*")):
-            os.chmod(path, 0o755 if path.is_dir() else 0o644)
-        if final.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{name}.", suffix=".old", dir=out_dir))
-            os.replace(final, old / name)
-            os.replace(tmp, final)
-            shutil.rmtree(old)
-        else:
-            os.replace(tmp, final)
+        _publish(tmp, final, out_dir, name)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -406,5 +186,91 @@ def simulate_sequence(out_dir: str | Path, trajectory_spec: str, weather: str, s
     return final
 
 
+@dataclass
+class _FrameItems:
+    """The frames to render: radar ``(k, t_first_us, offset_us)`` (dropped scans left out),
+    camera ``(j, t_true_us, t_name_us, black)`` (missing blackout images left out)."""
+
+    radar: list[tuple[int, int, int]]
+    camera: list[tuple[int, int, int, bool]]
+    dropped: list[int]
+
+
+def _frame_items(motion: Motion, cfg: SimConfig, faults: FaultConfig, seed: int, n_radar: int) -> _FrameItems:
+    t0, t1 = motion.t0_us, motion.t1_us
+    radar_period_us = 1e6 / cfg.radar.hz
+    cam_period_us = 1e6 / cfg.camera.hz
+    # Radar: revolution k starts at t0 + k * period; dropped scans are never rendered.
+    dropped = sorted(dropped_radar_scans(n_radar, faults, sensor_rng(seed, "fault-radar-drop")))
+    t_first = t0 + np.round(np.arange(n_radar) * radar_period_us).astype(np.int64)
+    radar_offsets = jitter_stamps(np.zeros(n_radar, np.int64), radar_period_us, faults,
+                                  sensor_rng(seed, "fault-radar-jitter"))
+    radar_items = [(k, int(t_first[k]), int(radar_offsets[k])) for k in range(n_radar)
+                   if k not in dropped]
+    # Camera: exposure centres on a 10 Hz grid; blackouts black or absent.
+    half_exp_us = int(round(cfg.camera.exposure_s * 5e5))
+    t_cam = motion.stamps(cfg.camera.hz, t0 + CAMERA_PHASE_US, t1 - half_exp_us)
+    t_cam_name = jitter_stamps(t_cam, cam_period_us, faults, sensor_rng(seed, "fault-camera-jitter"))
+    black = camera_blackout((t_cam - t0) * 1e-6, faults)
+    camera_items = [(j, int(t_cam[j]), int(t_cam_name[j]), bool(black[j])) for j in range(len(t_cam))
+                    if not (black[j] and faults.camera_blackout_mode is BlackoutMode.MISSING)]
+    return _FrameItems(radar_items, camera_items, dropped)
+
+
+def _corrupt_files(tmp: Path, faults: FaultConfig, radar_stamps: np.ndarray, cam_written: np.ndarray
+                   ) -> list[str]:
+    """Truncate one written image per sensor named in ``faults.corrupt``; their names."""
+    corrupted: list[str] = []
+    for sensor, stamps in (("radar", radar_stamps), ("camera", cam_written)):
+        if sensor in faults.corrupt and len(stamps):
+            path = tmp / sensor / f"{int(stamps[corrupt_index(len(stamps))])}.png"
+            truncate_file(path)
+            corrupted.append(f"{sensor}/{path.name}")
+    return corrupted
+
+
+def _write_ground_truth(app: Path, motion: Motion, calib: Calibration, cfg: SimConfig,
+                        radar_stamps: np.ndarray, cam_written: np.ndarray) -> None:
+    """Ground truth at the written stamps (the radar's is its azimuth-199 stamp), the lidar's
+    and the 200 Hz Applanix poses."""
+    t0, t1 = motion.t0_us, motion.t1_us
+    write_pose_csv(app / "radar_poses.csv",
+                   sensor_pose_table(motion, radar_stamps, calib.T_applanix_radar))
+    write_pose_csv(app / "camera_poses.csv",
+                   sensor_pose_table(motion, cam_written, calib.T_applanix_camera))
+    t_lidar = motion.stamps(cfg.lidar_hz, t0 + LIDAR_PHASE_US, t1)
+    write_pose_csv(app / "lidar_poses.csv",
+                   sensor_pose_table(motion, t_lidar, calib.T_applanix_lidar))
+    t_gt = motion.stamps(GT_HZ)
+    write_pose_csv(app / "gps_post_process.csv", sensor_pose_table(motion, t_gt, np.eye(4)))
+
+
+def _write_imu_and_gnss(app: Path, motion: Motion, calib: Calibration, cfg: SimConfig, faults: FaultConfig,
+                        seed: int) -> None:
+    """The IMU files (both share one noise realisation) with their gaps; GNSS with its outages."""
+    t_imu = motion.stamps(IMU_HZ)
+    imu = simulate_imu(motion, calib, cfg.imu, t_imu, sensor_rng(seed, "imu"), IMU_HZ)
+    keep = imu_keep((t_imu - motion.t0_us) * 1e-6, faults)
+    write_imu_csv(app / "imu_raw.csv", _imu_subset(imu.raw, keep))
+    write_imu_csv(app / "imu.csv", _imu_subset(imu.applanix, keep))
+    if cfg.gnss.enabled:
+        write_gnss_csv(app / "gnss.csv", simulate_gnss(motion, cfg.gnss, sensor_rng(seed, "gnss")))
+
+
+def _publish(tmp: Path, final: Path, out_dir: Path, name: str) -> None:
+    """The finished temporary folder renamed into place (replacing an earlier one), shareable."""
+    # mkdtemp/mkstemp create private 0700/0600 entries; a dataset is meant to be shared.
+    for path in (tmp, *tmp.rglob("*")):
+        os.chmod(path, 0o755 if path.is_dir() else 0o644)
+    if final.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{name}.", suffix=".old", dir=out_dir))
+        os.replace(final, old / name)
+        os.replace(tmp, final)
+        shutil.rmtree(old)
+    else:
+        os.replace(tmp, final)
+
+
+# simulate_sequence's names, and the trajectory-spec helpers it takes its arguments through
 __all__ = ["TrajectorySpec", "parse_trajectory_spec", "make_motion", "sequence_name",
            "sensor_pose_table", "simulate_sequence", "METADATA_FILE"]

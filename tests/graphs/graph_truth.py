@@ -152,7 +152,7 @@ def gnss_fixes(truth: Truth, rate_hz: float, sigma_m: float, seed: int, offset_s
 
 def perturbed_init(truth: Truth, cfg: GraphConfig, seed: int, use_imu: bool = True):
     """Initial state drawn from the prior around the truth (so priors are consistent)."""
-    from graphs.smoother import InitialState
+    from graphs.initial_state import InitialState
 
     rng = np.random.default_rng(seed)
     xi = rng.normal(0, 1, 6) * np.r_[np.full(3, cfg.prior_rot_sigma_rad), np.full(3, cfg.prior_pos_sigma_m)]

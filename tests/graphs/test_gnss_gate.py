@@ -10,7 +10,8 @@ from graph_truth import gnss_fixes, make_truth
 
 from graphs.config import BatchInit, GraphConfig, SolverKind
 from graphs.gnss_gate import GnssGate, antenna_prediction, innovation_d2
-from graphs.smoother import InitialState, run_smoother
+from graphs.initial_state import InitialState
+from graphs.smoother import run_smoother
 from graphs.types import GnssFix
 from hybrid.constants import GRAVITY_MPS2
 from hybrid.geometry import make_pose, rot_z

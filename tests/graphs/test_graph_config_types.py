@@ -113,6 +113,6 @@ def test_graphs_imports_neither_torch_nor_hybrid():
     import subprocess
     import sys
 
-    code = ("import sys, graphs.smoother, graphs.factors, graphs.imu; "
+    code = ("import sys, graphs.smoother, graphs.batch, graphs.incremental, graphs.factors, graphs.imu; "
             "bad = [m for m in ('torch', 'hybrid') if m in sys.modules]; sys.exit(1 if bad else 0)")
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0

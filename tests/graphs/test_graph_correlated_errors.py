@@ -8,7 +8,9 @@ import pytest
 from graph_truth import gnss_fixes, make_truth, perturbed_init, pose_errors
 
 from graphs.config import GraphConfig, SolverKind
-from graphs.smoother import IncrementalSmoother, InitialState, run_smoother
+from graphs.incremental import IncrementalSmoother
+from graphs.initial_state import InitialState
+from graphs.smoother import run_smoother
 from graphs.types import RelativePoseMeasurement
 from hybrid.constants import GRAVITY_MPS2
 from hybrid.geometry import make_pose, se3_exp

@@ -8,7 +8,9 @@ from gtsam.symbol_shorthand import X
 
 from graphs import factors
 from graphs.config import GraphConfig, RobustKernel
-from graphs.smoother import BatchSmoother, IncrementalSmoother, InitialState
+from graphs.batch import BatchSmoother
+from graphs.incremental import IncrementalSmoother
+from graphs.initial_state import InitialState
 from graphs.types import RelativePoseMeasurement
 from hybrid.geometry import make_pose, rot_z
 

@@ -1,4 +1,4 @@
-"""graphs/smoother.py: IMU propagation, perturbed ground truth, GNSS, batch vs incremental."""
+"""graphs/smoother.py (batch.py, incremental.py): IMU propagation, perturbed ground truth, GNSS, batch vs incremental."""
 from __future__ import annotations
 
 import dataclasses
@@ -10,7 +10,10 @@ from graph_truth import gnss_fixes, make_truth, perturbed_init, pose_errors
 
 from graphs.config import GnssAttach, GraphConfig, SolverKind
 from graphs.imu import make_preintegration_params, preintegrate
-from graphs.smoother import BatchSmoother, IncrementalSmoother, InitialState, run_smoother
+from graphs.batch import BatchSmoother
+from graphs.incremental import IncrementalSmoother
+from graphs.initial_state import InitialState
+from graphs.smoother import run_smoother
 from graphs.types import GnssFix, ImuSamples, RelativePoseMeasurement
 from hybrid.constants import GRAVITY_MPS2
 from hybrid.geometry import compose_relative, make_pose
@@ -255,7 +258,7 @@ def test_gnss_beyond_max_offset_is_skipped_and_logged(caplog):
     cfg = GraphConfig(gnss_max_offset_s=0.05, gnss_attach="nearest_state", gnss_gate_chi2=0.0)
     sm = IncrementalSmoother(cfg, 0.0, InitialState.make(0, np.eye(4)), use_imu=False)
     far = GnssFix(125_000, np.array([50.0, 0.0, 0.0]), np.full(3, 0.1))  # 125 ms from both states
-    with caplog.at_level("DEBUG", logger="graphs.smoother"):
+    with caplog.at_level("DEBUG", logger="graphs.gnss_attach"):
         est = sm.add_state(250_000, _rel(0, 250_000), gnss_fixes=[far])
     assert "0.125 s from the nearest state (max 0.050 s): skipped" in caplog.text
     np.testing.assert_allclose(est.T_w_b[:3, 3], [2.0, 0.0, 0.0], atol=1e-9)

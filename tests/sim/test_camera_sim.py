@@ -8,7 +8,8 @@ import pytest
 
 from hybrid.errors import SimulationError
 from hybrid.geometry import inverse, make_pose, rot_z
-from hybrid.sim.camera import CameraSimulator, motion_flow, tracked_flow_error
+from hybrid.sim.camera import CameraSimulator
+from hybrid.sim.camera_flow import motion_flow, tracked_flow_error
 from hybrid.sim.config import sensor_rng
 from hybrid.sim.motion import Motion
 from hybrid.sim.sensor_config import CameraSimConfig

@@ -35,7 +35,7 @@ def test_tiny_recipe_in_two_processes(tmp_path):
 
 def test_default_recipe_is_valid_and_covers_every_weather():
     from hybrid.constants import WEATHERS
-    from hybrid.sim.writer import parse_trajectory_spec
+    from hybrid.sim.trajectory_spec import parse_trajectory_spec
 
     recipe = load_recipe(REPO / "configs" / "sim" / "default.yaml")
     for split in ("train", "val", "test"):

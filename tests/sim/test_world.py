@@ -11,7 +11,8 @@ from hybrid.errors import ConfigError, SimulationError
 from hybrid.configio import build_dataclass
 from hybrid.geometry import make_pose, rot_z
 from hybrid.sim.sensor_config import WorldConfig
-from hybrid.sim.world import World, box_corners_xy
+from hybrid.sim.world import World
+from hybrid.sim.world_layout import box_corners_xy
 
 
 def _arc_route(n: int = 200, radius_m: float = 120.0, step_m: float = 1.5) -> np.ndarray:

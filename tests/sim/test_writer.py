@@ -15,7 +15,8 @@ from hybrid.data.sequence import BoreasSequence
 from hybrid.errors import SimulationError
 from hybrid.geometry import so3_log
 from hybrid.sim.config import FaultConfig
-from hybrid.sim.writer import parse_trajectory_spec, sequence_name, simulate_sequence
+from hybrid.sim.trajectory_spec import parse_trajectory_spec, sequence_name
+from hybrid.sim.writer import simulate_sequence
 
 APPLANIX_FILES = {"radar_poses.csv", "camera_poses.csv", "lidar_poses.csv", "gps_post_process.csv",
                   "imu.csv", "imu_raw.csv", "gnss.csv"}
