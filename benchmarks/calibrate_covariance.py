@@ -36,7 +36,7 @@ sys.path.insert(0, str(ROOT))
 
 from hybrid.data.sequence import BoreasSequence, find_sequences  # noqa: E402
 from hybrid.errors import HybridError  # noqa: E402
-from hybrid.pipeline.evaluate import EvaluatedModel  # noqa: E402
+from hybrid.pipeline.evaluated_model import EvaluatedModel  # noqa: E402
 
 AXES = ("x", "y", "z", "roll", "pitch", "yaw")
 CHI2_1_MEDIAN = 0.4549

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from hybrid.data.fileio import write_text_atomic
-from hybrid.pipeline.evaluate import format_results
+from hybrid.pipeline.evaluate_tables import format_results
 
 
 def main() -> int:

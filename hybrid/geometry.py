@@ -15,9 +15,12 @@ Conventions (used everywhere in the project):
   ENU into the sensor frame. :func:`boreas_rotation` / :func:`boreas_angles` are the only place
   this convention lives.
 
-Functions accept a single item or a leading batch dimension where noted (``(..., 3)``).
+Functions accept a single item or a leading batch dimension where noted (``(..., 3)``). Unit
+quaternions are Hamilton ``[qx, qy, qz, qw]`` (scalar last, as TUM files hold them).
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -230,3 +233,33 @@ def interpolate_poses(t_src: np.ndarray, T_src: np.ndarray, t_query: np.ndarray)
     dR = so3_exp(alpha[:, None] * so3_log(np.swapaxes(A[:, :3, :3], -1, -2) @ B[:, :3, :3]))
     t = (1.0 - alpha)[:, None] * A[:, :3, 3] + alpha[:, None] * B[:, :3, 3]
     return make_pose(A[:, :3, :3] @ dR, t)
+
+
+def quat_to_rot(q_xyzw: np.ndarray) -> np.ndarray:
+    """Hamilton quaternion ``[qx, qy, qz, qw]`` (normalised here) -> rotation (3, 3)."""
+    x, y, z, w = q_xyzw / np.linalg.norm(q_xyzw)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def rot_to_quat(R: np.ndarray) -> np.ndarray:
+    """Rotation (3, 3) -> unit quaternion ``[qx, qy, qz, qw]`` with ``qw >= 0`` (Shepperd)."""
+    tr = np.trace(R)
+    if tr > 0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = [(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s]
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q = [0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s, (R[2, 1] - R[1, 2]) / s]
+    elif R[1, 1] > R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        q = [(R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s, (R[0, 2] - R[2, 0]) / s]
+    else:
+        s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        q = [(R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s, (R[1, 0] - R[0, 1]) / s]
+    q = np.asarray(q)
+    q /= np.linalg.norm(q)
+    return -q if q[3] < 0 else q

@@ -23,26 +23,22 @@ Readers accept a path or a text stream (``io.StringIO``); writers accept a path 
 atomically) or a stream. Malformed lines raise :class:`~hybrid.errors.DataError` naming the
 source, the 1-based line, and expected versus found value counts; stamps must be strictly
 increasing (:class:`~hybrid.errors.SyncError`). Parsed rotations are re-orthonormalised (SVD) to
-undo text rounding, as pyboreas' ``enforce_orthog`` does.
+undo text rounding, as pyboreas' ``enforce_orthog`` does (the parsing: ``trajectory_text.py``).
 """
 from __future__ import annotations
 
 import io
-import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Iterator, Union
 
 import numpy as np
 
-from hybrid.data.poses import write_text_atomic
 from hybrid.errors import DataError, SyncError
-from hybrid.geometry import inverse, make_pose, orthonormalize, relative
-
-Source = Union[str, Path, IO[str]]
+from hybrid.geometry import inverse, make_pose, quat_to_rot, relative, rot_to_quat
+from hybrid.trajectory_text import (N_POSE, Source, check_nonempty, floats, fmt_float, poses_from_12, read_lines,
+                                    rows, source_name, stamp_us, write_text)
 
 _US_PER_S = 1_000_000
-_N_POSE = 12  # upper 3x4 of a pose, row-major
 
 # Sensor frames a trajectory file can be in (the frame of ``T_world_sensor``).
 FRAMES = ("radar", "applanix", "lidar", "camera")
@@ -111,90 +107,6 @@ class Trajectory:
         return Trajectory(self.t_us[index], self.T_world_sensor[index])
 
 
-# --------------------------------------------------------------------------------------------
-# File-boundary helpers
-# --------------------------------------------------------------------------------------------
-
-def _source_name(src: Source) -> str:
-    return str(src) if isinstance(src, (str, Path)) else getattr(src, "name", "<stream>")
-
-
-def _read_lines(src: Source) -> list[str]:
-    if isinstance(src, (str, Path)):
-        try:
-            return Path(src).read_text(encoding="utf-8").splitlines()
-        except FileNotFoundError as err:
-            raise DataError(f"{src}: trajectory file not found") from err
-        except (OSError, UnicodeDecodeError) as err:
-            raise DataError(f"{src}: cannot read trajectory file: {err}") from err
-    return src.read().splitlines()
-
-
-def _write_text(dst: Source, text: str) -> None:
-    if isinstance(dst, (str, Path)):
-        write_text_atomic(dst, text)
-    else:
-        dst.write(text)
-
-
-def _rows(src: Source, n_values: int, fmt: str) -> Iterator[tuple[str, list[str]]]:
-    """Yield ``(where, fields)`` for each non-blank, non-comment line with exactly ``n_values`` fields."""
-    name = _source_name(src)
-    lines = _read_lines(src)
-    for lineno, line in enumerate(lines, start=1):
-        text = line.strip()
-        if not text or text.startswith("#"):
-            continue
-        fields = text.replace(",", " ").split()
-        where = f"{name}:{lineno}"
-        if len(fields) != n_values:
-            raise DataError(f"{where}: {fmt} line needs {n_values} values, found {len(fields)}")
-        yield where, fields
-
-
-def _floats(fields: list[str], where: str) -> list[float]:
-    out = []
-    for f in fields:
-        try:
-            v = float(f)
-        except ValueError as err:
-            raise DataError(f"{where}: non-numeric value {f!r}") from err
-        if not math.isfinite(v):
-            raise DataError(f"{where}: non-finite value {f!r}")
-        out.append(v)
-    return out
-
-
-def _stamp_us(field: str, where: str) -> int:
-    if not field.isdigit():
-        raise DataError(f"{where}: stamp must be a non-negative integer [us], found {field!r}")
-    return int(field)
-
-
-_ORTHO_TOL = 1e-12  # max |R^T R - I| left untouched; beyond it the parsed rotation is re-orthonormalised
-
-
-def _poses_from_12(values: list[list[float]]) -> np.ndarray:
-    """Rows of 12 values (upper 3x4, row-major) -> (N, 4, 4) poses with orthonormal rotations."""
-    M = np.asarray(values, dtype=np.float64).reshape(-1, 3, 4)
-    R = M[:, :, :3]
-    err = np.max(np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)), axis=(1, 2))
-    fix = err > _ORTHO_TOL
-    if np.any(fix):
-        R = R.copy()
-        R[fix] = orthonormalize(R[fix])
-    return make_pose(R, M[:, :, 3])
-
-
-def _check_nonempty(n: int, src: Source) -> None:
-    if n == 0:
-        raise DataError(f"{_source_name(src)}: trajectory file holds no poses")
-
-
-def _fmt(x: float) -> str:
-    return repr(float(x))  # shortest exact repr
-
-
 def _boreas_file_to_world(T: np.ndarray) -> np.ndarray:
     """pyboreas odometry files hold ``T_sensor_world``; inside the project we use ``T_world_sensor``.
 
@@ -215,54 +127,25 @@ def read_boreas_odometry(src: Source) -> Trajectory:
         SyncError: non-increasing stamps.
     """
     stamps, values = [], []
-    for where, fields in _rows(src, 1 + _N_POSE, "Boreas odometry"):
-        stamps.append(_stamp_us(fields[0], where))
-        values.append(_floats(fields[1:], where))
+    for where, fields in rows(src, 1 + N_POSE, "Boreas odometry"):
+        stamps.append(stamp_us(fields[0], where))
+        values.append(floats(fields[1:], where))
         if len(stamps) > 1 and stamps[-1] <= stamps[-2]:
             raise SyncError(f"{where}: stamp {stamps[-1]} us not after {stamps[-2]} us")
-    _check_nonempty(len(stamps), src)
-    return Trajectory(np.asarray(stamps, dtype=np.int64), _boreas_file_to_world(_poses_from_12(values)))
+    check_nonempty(len(stamps), src)
+    return Trajectory(np.asarray(stamps, dtype=np.int64), _boreas_file_to_world(poses_from_12(values)))
 
 
 def write_boreas_odometry(dst: Source, traj: Trajectory) -> None:
     """Write ``traj`` in the pyboreas odometry format (stores ``T_sensor_world``; exact reprs)."""
     T_file = _boreas_file_to_world(traj.T_world_sensor)
-    lines = [" ".join([str(int(t))] + [_fmt(x) for x in T[:3].ravel()]) for t, T in zip(traj.t_us, T_file)]
-    _write_text(dst, "".join(line + "\n" for line in lines))
+    lines = [" ".join([str(int(t))] + [fmt_float(x) for x in T[:3].ravel()]) for t, T in zip(traj.t_us, T_file)]
+    write_text(dst, "".join(line + "\n" for line in lines))
 
 
 # --------------------------------------------------------------------------------------------
 # TUM format
 # --------------------------------------------------------------------------------------------
-
-def _quat_to_rot(q_xyzw: np.ndarray) -> np.ndarray:
-    x, y, z, w = q_xyzw / np.linalg.norm(q_xyzw)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def _rot_to_quat(R: np.ndarray) -> np.ndarray:
-    """Rotation (3, 3) -> unit quaternion ``[qx, qy, qz, qw]`` with ``qw >= 0`` (Shepperd)."""
-    tr = np.trace(R)
-    if tr > 0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        q = [(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s]
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = [0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s, (R[2, 1] - R[1, 2]) / s]
-    elif R[1, 1] > R[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        q = [(R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s, (R[0, 2] - R[2, 0]) / s]
-    else:
-        s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        q = [(R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s, (R[1, 0] - R[0, 1]) / s]
-    q = np.asarray(q)
-    q /= np.linalg.norm(q)
-    return -q if q[3] < 0 else q
-
 
 def read_tum(src: Source) -> Trajectory:
     """Read a TUM trajectory (``t[s] x y z qx qy qz qw``, ``T_world_sensor``).
@@ -272,16 +155,16 @@ def read_tum(src: Source) -> Trajectory:
         SyncError: non-increasing stamps (after rounding to µs).
     """
     stamps, poses = [], []
-    for where, fields in _rows(src, 8, "TUM"):
-        v = _floats(fields, where)
+    for where, fields in rows(src, 8, "TUM"):
+        v = floats(fields, where)
         q = np.asarray(v[4:8])
         if np.linalg.norm(q) < 1e-12:
             raise DataError(f"{where}: zero quaternion; expected a unit quaternion qx qy qz qw")
         stamps.append(int(round(v[0] * _US_PER_S)))  # seconds -> µs at the file boundary
-        poses.append(make_pose(_quat_to_rot(q), v[1:4]))
+        poses.append(make_pose(quat_to_rot(q), v[1:4]))
         if len(stamps) > 1 and stamps[-1] <= stamps[-2]:
             raise SyncError(f"{where}: stamp {stamps[-1]} us not after {stamps[-2]} us")
-    _check_nonempty(len(stamps), src)
+    check_nonempty(len(stamps), src)
     return Trajectory(np.asarray(stamps, dtype=np.int64), np.stack(poses))
 
 
@@ -290,13 +173,13 @@ def write_tum(dst: Source, traj: Trajectory, frame: str | None = None) -> None:
 
     ``frame`` (one of :data:`FRAMES`) goes into the header line ``# frame: <frame>``.
     """
-    lines = [] if frame is None else [f"# {_FRAME_KEY} {_check_frame(frame, _source_name(dst))}"]
+    lines = [] if frame is None else [f"# {_FRAME_KEY} {_check_frame(frame, source_name(dst))}"]
     for t, T in zip(traj.t_us, traj.T_world_sensor):
         t = int(t)
         stamp = f"{t // _US_PER_S}.{t % _US_PER_S:06d}"
-        values = list(T[:3, 3]) + list(_rot_to_quat(T[:3, :3]))
-        lines.append(" ".join([stamp] + [_fmt(x) for x in values]))
-    _write_text(dst, "".join(line + "\n" for line in lines))
+        values = list(T[:3, 3]) + list(rot_to_quat(T[:3, :3]))
+        lines.append(" ".join([stamp] + [fmt_float(x) for x in values]))
+    write_text(dst, "".join(line + "\n" for line in lines))
 
 
 # --------------------------------------------------------------------------------------------
@@ -313,19 +196,19 @@ def read_kitti(src: Source, t_us: np.ndarray | None = None) -> Trajectory:
     Raises:
         DataError: wrong value count, non-numeric value, no poses, or ``len(t_us) != N``.
     """
-    values = [_floats(fields, where) for where, fields in _rows(src, _N_POSE, "KITTI")]
-    _check_nonempty(len(values), src)
-    poses = _poses_from_12(values)
+    values = [floats(fields, where) for where, fields in rows(src, N_POSE, "KITTI")]
+    check_nonempty(len(values), src)
+    poses = poses_from_12(values)
     stamps = np.arange(len(poses), dtype=np.int64) if t_us is None else np.asarray(t_us, dtype=np.int64)
     if stamps.shape != (len(poses),):
-        raise DataError(f"{_source_name(src)}: {len(poses)} KITTI poses but {stamps.shape[0]} stamps given")
+        raise DataError(f"{source_name(src)}: {len(poses)} KITTI poses but {stamps.shape[0]} stamps given")
     return Trajectory(stamps, poses)
 
 
 def write_kitti(dst: Source, traj: Trajectory) -> None:
     """Write ``traj`` as KITTI (stamps dropped; exact reprs)."""
-    lines = [" ".join(_fmt(x) for x in T[:3].ravel()) for T in traj.T_world_sensor]
-    _write_text(dst, "".join(line + "\n" for line in lines))
+    lines = [" ".join(fmt_float(x) for x in T[:3].ravel()) for T in traj.T_world_sensor]
+    write_text(dst, "".join(line + "\n" for line in lines))
 
 
 # --------------------------------------------------------------------------------------------
@@ -368,14 +251,14 @@ def read_frame(src: Source) -> str | None:
     Raises:
         DataError: unknown frame name in the header; header and name disagree; unreadable file.
     """
-    name = _source_name(src)
+    name = source_name(src)
     if not isinstance(src, (str, Path)):
         pos = src.tell() if src.seekable() else None
         text = src.read()
         if pos is not None:
             src.seek(pos)
         return _frame_from_header(text.splitlines(), name)
-    header = _frame_from_header(_read_lines(src), name)
+    header = _frame_from_header(read_lines(src), name)
     from_name = _frame_from_name(Path(src))
     if header and from_name and header != from_name:
         raise DataError(f"{name}: header says frame {header!r} but the file name says {from_name!r}")

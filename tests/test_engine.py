@@ -272,7 +272,7 @@ def test_networks_and_baselines_share_the_checkpoints_graph(tmp_path, caplog):
     graph settings, and the log names the fields that differ from its own."""
     import dataclasses
 
-    from hybrid.pipeline.evaluate import EvaluatedModel, shared_graph
+    from hybrid.pipeline.evaluated_model import EvaluatedModel, shared_graph
 
     cfg = tiny_config()
     cfg = dataclasses.replace(cfg, graph=dataclasses.replace(cfg.graph, learned_cov_scale=7.0))

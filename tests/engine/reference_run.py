@@ -53,7 +53,8 @@ def compute(root: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     from hybrid.engine.replay import estimate_sequence
     from hybrid.engine.smoothing import GnssOptions
     from hybrid.evaluation import smooth
-    from hybrid.pipeline.evaluate import EvaluatedModel, evaluate_sequence
+    from hybrid.pipeline.evaluate_sequence import evaluate_sequence
+    from hybrid.pipeline.evaluated_model import EvaluatedModel
     from hybrid.pipeline.run_sequence import run_sequence
 
     torch.set_num_threads(1)

@@ -94,7 +94,7 @@ def test_evaluate_radar_icp_through_the_engine_equals_the_scan_pairs(network_run
     from hybrid.data.frames import build_frames
     from hybrid.data.sequence import BoreasSequence
     from hybrid.geometry import pose_to_vec
-    from hybrid.pipeline.evaluate import EvaluatedModel
+    from hybrid.pipeline.evaluated_model import EvaluatedModel
 
     seq_dir, _ = network_run
     model = EvaluatedModel("baseline:radar-icp", (), None, "cpu")

@@ -322,7 +322,7 @@ def test_mean_motion_baseline(tiny_dataset, tmp_path):
     """Every frame gets the training split's mean relative pose, its spread as covariance."""
     from hybrid.config import load_config
     from hybrid.errors import DataError
-    from hybrid.pipeline.evaluate import mean_motion
+    from hybrid.pipeline.evaluated_model import mean_motion
 
     cfg = load_config(None)
     mean, std = mean_motion(tiny_dataset / "train", cfg)
