@@ -239,100 +239,120 @@ class Motion:
                                   f"got {length_m}")
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), zlib.crc32(b"motion")]))
         ds = 0.5  # planning resolution along the path [m]
-        total = length_m + 60.0  # plan past the end so the piece is never cut short
-        n = int(np.ceil(total / ds)) + 1
-        kappa = np.zeros(n)  # curvature [1/m], + = left turn
-        grade = np.zeros(n)  # dz/ds
-        vmax = np.full(n, cruise_mps)
-        stops: list[tuple[float, float]] = []  # (s [m], wait [s])
-        s_cur = 30.0  # leave the start straight
-        kinds = ("straight", "turn", "roundabout", "stop", "hill")
-        while s_cur < total:
-            kind = kinds[int(rng.choice(5, p=[0.3, 0.3, 0.12, 0.13, 0.15]))]
-            i0 = int(s_cur / ds)
-            if kind == "straight":
-                seg = rng.uniform(40.0, 150.0)
-                vmax[i0:int((s_cur + seg) / ds)] = rng.uniform(0.8, 1.25) * cruise_mps
-            elif kind == "turn":
-                radius = rng.uniform(12.0, 40.0)
-                angle = rng.uniform(np.pi / 6, np.pi / 2) * rng.choice([-1.0, 1.0])
-                seg = radius * abs(angle)
-                kappa[i0:int((s_cur + seg) / ds)] = np.sign(angle) / radius
-            elif kind == "roundabout":
-                # Right-hand traffic: veer right on entry, go anticlockwise, veer right to exit.
-                radius = rng.uniform(12.0, 20.0)
-                around = rng.choice([np.pi / 2, np.pi, 1.5 * np.pi])
-                entry = radius * (np.pi / 4)
-                ring = radius * (around + np.pi / 2)
-                i1, i2 = int((s_cur + entry) / ds), int((s_cur + entry + ring) / ds)
-                i3 = int((s_cur + 2 * entry + ring) / ds)
-                kappa[i0:i1] = -1.0 / (2 * radius)
-                kappa[i1:i2] = 1.0 / radius
-                kappa[i2:i3] = -1.0 / (2 * radius)
-                seg = 2 * entry + ring
-            elif kind == "stop":
-                seg = 25.0
-                stops.append((s_cur + seg / 2, rng.uniform(1.5, 5.0)))
-            else:  # hill: a smooth bump in grade
-                seg = rng.uniform(80.0, 200.0)
-                g = rng.uniform(0.02, 0.07) * rng.choice([-1.0, 1.0])
-                i1 = int((s_cur + seg) / ds)
-                bump = g * np.sin(np.linspace(0.0, 2 * np.pi, max(i1 - i0, 1)))
-                grade[i0:i1] += bump[: len(grade[i0:i1])]
-            s_cur += seg + rng.uniform(10.0, 40.0)
+        kappa, grade, vmax, stops = _plan_route(rng, length_m + 60.0, ds, cruise_mps)
         # Clothoid-like transitions: smooth curvature, grade and the speed limit along s.
         kappa = gaussian_filter1d(kappa, 4.0 / ds, mode="nearest")
         grade = gaussian_filter1d(grade, 10.0 / ds, mode="nearest")
         vmax = np.minimum(vmax, np.sqrt(max_lat_acc_mps2 / np.maximum(np.abs(kappa), 1e-6)))
         vmax = gaussian_filter1d(vmax, 8.0 / ds, mode="nearest")
-        s_grid = np.arange(n) * ds
+        s_grid = np.arange(len(kappa)) * ds
         heading = rng.uniform(-np.pi, np.pi) + np.concatenate([[0.0], np.cumsum(kappa[:-1] * ds)])
-
-        # Speed along time: accelerate/brake within limits towards vmax, halt at stops.
-        dt = 1.0 / _PROCEDURAL_HZ
-        a_acc, a_brk = 1.5, 2.5  # comfortable accel / braking [m/s^2]
-        t_list, s_list, v = [0.0], [0.0], 0.0
-        s_pos, t, stop_i, wait_left = 0.0, 0.0, 0, 2.0  # start at rest for 2 s
-        while s_pos < length_m + 20.0:
-            if wait_left > 0:
-                wait_left -= dt
-                v = 0.0
-            else:
-                target = float(np.interp(s_pos, s_grid, vmax))
-                if stop_i < len(stops):
-                    d_stop = stops[stop_i][0] - s_pos
-                    if d_stop <= 0.05:
-                        wait_left, stop_i, v = stops[stop_i][1], stop_i + 1, 0.0
-                    else:
-                        target = min(target, np.sqrt(2 * 0.8 * a_brk * max(d_stop - 0.05, 0.0)))
-                v = v + np.clip(target - v, -a_brk * dt, a_acc * dt)
-                s_pos += v * dt
-            t += dt
-            t_list.append(t)
-            s_list.append(s_pos)
-        t_arr = np.asarray(t_list)
-        s_arr = gaussian_filter1d(np.asarray(s_list), 0.3 / dt, mode="nearest")  # jerk-limited
-        s_arr = np.maximum.accumulate(s_arr)
-        hd = np.interp(s_arr, s_grid, heading)
-        g_t = np.interp(s_arr, s_grid, grade)
-        # Integrate the path at the time samples (midpoint rule on each step's arc length), so
-        # the position is as smooth as the heading and grade profiles.
-        d_s = np.diff(s_arr)
-        h_mid = 0.5 * (hd[1:] + hd[:-1])
-        steps = np.stack([np.cos(h_mid) * d_s, np.sin(h_mid) * d_s, 0.5 * (g_t[1:] + g_t[:-1]) * d_s], 1)
-        xyz = np.concatenate([np.zeros((1, 3)), np.cumsum(steps, axis=0)])
-        k_t = np.interp(s_arr, s_grid, kappa)
-        v_t = np.gradient(s_arr, t_arr)
-        # Body attitude: nose up with the grade (about x right), lean out of turns (about y
-        # forward, ~0.4 deg per m/s^2 of lateral acceleration), forward axis along the heading.
-        ang = np.stack([np.arctan(g_t), np.deg2rad(0.4) * v_t**2 * k_t, hd - np.pi / 2], axis=1)
-        T = make_pose(euler_to_rot(ang), xyz + np.asarray(PROCEDURAL_ORIGIN_ENU_M))
+        t_arr, s_arr = _drive(s_grid, vmax, stops, length_m)
+        T = _poses_along(t_arr, s_arr, s_grid, heading, grade, kappa)
         t_us = PROCEDURAL_EPOCH_US + np.round(t_arr * 1e6).astype(np.int64)
         t_end = float(np.interp(length_m, s_arr, t_arr))
         t0 = int(t_us[0] + 1_000_000)  # keep 1 s of fitted motion before the piece
         t1 = int(PROCEDURAL_EPOCH_US + round(t_end * 1e6))
         return cls.from_samples(t_us, T, t0, min(t1, int(t_us[-1]) - 1_000_000),
                                 f"procedural:{length_m:g}", smooth=False)
+
+
+def _plan_route(rng: np.random.Generator, total: float, ds: float, cruise_mps: float
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[float, float]]]:
+    """The route's curvature ``kappa`` [1/m, + = left turn], grade ``dz/ds`` and speed limit
+    [m/s] every ``ds`` metres of ``total``, unsmoothed, and its stops ``(s [m], wait [s])``:
+    a random sequence of straights, turns, roundabouts, stops and hills."""
+    n = int(np.ceil(total / ds)) + 1
+    kappa = np.zeros(n)  # curvature [1/m], + = left turn
+    grade = np.zeros(n)  # dz/ds
+    vmax = np.full(n, cruise_mps)
+    stops: list[tuple[float, float]] = []  # (s [m], wait [s])
+    s_cur = 30.0  # leave the start straight
+    kinds = ("straight", "turn", "roundabout", "stop", "hill")
+    while s_cur < total:
+        kind = kinds[int(rng.choice(5, p=[0.3, 0.3, 0.12, 0.13, 0.15]))]
+        i0 = int(s_cur / ds)
+        if kind == "straight":
+            seg = rng.uniform(40.0, 150.0)
+            vmax[i0:int((s_cur + seg) / ds)] = rng.uniform(0.8, 1.25) * cruise_mps
+        elif kind == "turn":
+            radius = rng.uniform(12.0, 40.0)
+            angle = rng.uniform(np.pi / 6, np.pi / 2) * rng.choice([-1.0, 1.0])
+            seg = radius * abs(angle)
+            kappa[i0:int((s_cur + seg) / ds)] = np.sign(angle) / radius
+        elif kind == "roundabout":
+            # Right-hand traffic: veer right on entry, go anticlockwise, veer right to exit.
+            radius = rng.uniform(12.0, 20.0)
+            around = rng.choice([np.pi / 2, np.pi, 1.5 * np.pi])
+            entry = radius * (np.pi / 4)
+            ring = radius * (around + np.pi / 2)
+            i1, i2 = int((s_cur + entry) / ds), int((s_cur + entry + ring) / ds)
+            i3 = int((s_cur + 2 * entry + ring) / ds)
+            kappa[i0:i1] = -1.0 / (2 * radius)
+            kappa[i1:i2] = 1.0 / radius
+            kappa[i2:i3] = -1.0 / (2 * radius)
+            seg = 2 * entry + ring
+        elif kind == "stop":
+            seg = 25.0
+            stops.append((s_cur + seg / 2, rng.uniform(1.5, 5.0)))
+        else:  # hill: a smooth bump in grade
+            seg = rng.uniform(80.0, 200.0)
+            g = rng.uniform(0.02, 0.07) * rng.choice([-1.0, 1.0])
+            i1 = int((s_cur + seg) / ds)
+            bump = g * np.sin(np.linspace(0.0, 2 * np.pi, max(i1 - i0, 1)))
+            grade[i0:i1] += bump[: len(grade[i0:i1])]
+        s_cur += seg + rng.uniform(10.0, 40.0)
+    return kappa, grade, vmax, stops
+
+
+def _drive(s_grid: np.ndarray, vmax: np.ndarray, stops: list[tuple[float, float]], length_m: float
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Time ``t [s]`` and arc length ``s [m]`` at ``_PROCEDURAL_HZ``: accelerate and brake within
+    comfortable limits towards the speed limit, halt at each stop for its wait (start at rest
+    for 2 s); ``s`` then smoothed (jerk-limited) and kept non-decreasing."""
+    dt = 1.0 / _PROCEDURAL_HZ
+    a_acc, a_brk = 1.5, 2.5  # comfortable accel / braking [m/s^2]
+    t_list, s_list, v = [0.0], [0.0], 0.0
+    s_pos, t, stop_i, wait_left = 0.0, 0.0, 0, 2.0  # start at rest for 2 s
+    while s_pos < length_m + 20.0:
+        if wait_left > 0:
+            wait_left -= dt
+            v = 0.0
+        else:
+            target = float(np.interp(s_pos, s_grid, vmax))
+            if stop_i < len(stops):
+                d_stop = stops[stop_i][0] - s_pos
+                if d_stop <= 0.05:
+                    wait_left, stop_i, v = stops[stop_i][1], stop_i + 1, 0.0
+                else:
+                    target = min(target, np.sqrt(2 * 0.8 * a_brk * max(d_stop - 0.05, 0.0)))
+            v = v + np.clip(target - v, -a_brk * dt, a_acc * dt)
+            s_pos += v * dt
+        t += dt
+        t_list.append(t)
+        s_list.append(s_pos)
+    t_arr = np.asarray(t_list)
+    s_arr = gaussian_filter1d(np.asarray(s_list), 0.3 / dt, mode="nearest")  # jerk-limited
+    return t_arr, np.maximum.accumulate(s_arr)
+
+
+def _poses_along(t_arr: np.ndarray, s_arr: np.ndarray, s_grid: np.ndarray, heading: np.ndarray,
+                 grade: np.ndarray, kappa: np.ndarray) -> np.ndarray:
+    """Applanix poses ``T_enu_applanix`` (N, 4, 4) at the time samples of the drive."""
+    hd = np.interp(s_arr, s_grid, heading)
+    g_t = np.interp(s_arr, s_grid, grade)
+    # Integrate the path at the time samples (midpoint rule on each step's arc length), so
+    # the position is as smooth as the heading and grade profiles.
+    d_s = np.diff(s_arr)
+    h_mid = 0.5 * (hd[1:] + hd[:-1])
+    steps = np.stack([np.cos(h_mid) * d_s, np.sin(h_mid) * d_s, 0.5 * (g_t[1:] + g_t[:-1]) * d_s], 1)
+    xyz = np.concatenate([np.zeros((1, 3)), np.cumsum(steps, axis=0)])
+    k_t = np.interp(s_arr, s_grid, kappa)
+    v_t = np.gradient(s_arr, t_arr)
+    # Body attitude: nose up with the grade (about x right), lean out of turns (about y
+    # forward, ~0.4 deg per m/s^2 of lateral acceleration), forward axis along the heading.
+    ang = np.stack([np.arctan(g_t), np.deg2rad(0.4) * v_t**2 * k_t, hd - np.pi / 2], axis=1)
+    return make_pose(euler_to_rot(ang), xyz + np.asarray(PROCEDURAL_ORIGIN_ENU_M))
 
 
 def _stack_splines(splines: list[BSpline]) -> BSpline:

@@ -153,8 +153,8 @@ class RadarSimulator:
         Returns:
             A RadarScan with ``(azimuths, range_bins)`` uint8 power, stamped at azimuth A/2 - 1.
         """
-        cfg, wx = self.cfg, self.weather
-        A, R = cfg.azimuths, cfg.range_bins
+        cfg = self.cfg
+        A = cfg.azimuths
         i = np.arange(A)
         t_az = int(t_first_azimuth_us) + np.round(i * self._dt_us).astype(np.int64)
         jitter = rng.integers(-cfg.azimuth_jitter_counts, cfg.azimuth_jitter_counts + 1, A)
@@ -167,8 +167,16 @@ class RadarSimulator:
         dirs /= np.maximum(np.linalg.norm(dirs, axis=1, keepdims=True), 1e-9)
         centre = origin.mean(axis=0)
         reach = cfg.max_range_m + np.linalg.norm(origin[-1] - origin[0]) + 1.0
+        impulses = self._impulses(self._hits(origin, dirs, centre, reach, t_az))
+        self._mirror_ghosts(impulses, origin, dirs, centre)
+        return RadarScan.from_azimuths(t_az, encoder, self._receive(impulses, rng), cfg.range_res_m)
 
-        # --- primitives within reach ---------------------------------------------------------
+    def _hits(self, origin: np.ndarray, dirs: np.ndarray, centre: np.ndarray, reach: float,
+              t_az: np.ndarray) -> dict[str, np.ndarray]:
+        """Every ray's hits ``(A, H)`` on the primitives within reach (facades, moving cars,
+        poles and trees): range [m], gain, transmission of what is behind, the share of the
+        beam it covers, whether a facade, and the incidence cosine."""
+        A = len(t_az)
         seg_sel = np.linalg.norm(self._seg_mid - centre, axis=1) < reach + self._seg_half
         circ_sel = np.linalg.norm(self._circ_c - centre, axis=1) < reach + self._circ_r
         r_seg, cos_seg = _ray_segments(origin, dirs, self._seg_p0[seg_sel], self._seg_e[seg_sel])
@@ -188,41 +196,53 @@ class RadarSimulator:
                                       self._sigma_per_m)
         db_circ = np.broadcast_to(self._circ_db[circ_sel], r_circ.shape)
         tau_circ = np.broadcast_to(self._circ_tau[circ_sel], r_circ.shape)
-
-        ranges = np.concatenate([r_seg, r_circ], axis=1)
-        gains = np.concatenate([g_seg * 10.0 ** (db_seg / 10.0), g_circ * 10.0 ** (db_circ / 10.0)],
-                               axis=1)
-        taus = np.concatenate([np.zeros(r_seg.shape), tau_circ], axis=1)
-        facade_hit = np.concatenate([np.broadcast_to(self._is_facade[seg_sel], (A, seg_sel.sum())),
-                                     np.zeros((A, r_seg.shape[1] - seg_sel.sum()), bool),
-                                     np.zeros(r_circ.shape, bool)], axis=1)
-        cos_all = np.concatenate([cos_seg, np.zeros(r_circ.shape)], axis=1)
-
-        # --- occlusion: sort hits by range, two-way transmission of the earlier ones ----------
-        k = min(_MAX_HITS, ranges.shape[1])
-        impulses = np.zeros((A, R + 2))
-        if k:
-            order = np.argsort(ranges, axis=1)[:, :k]
-            rk = np.take_along_axis(ranges, order, 1)
-            gk = np.take_along_axis(gains, order, 1)
-            tk = np.take_along_axis(taus, order, 1)
+        return {
+            "range": np.concatenate([r_seg, r_circ], axis=1),
+            "gain": np.concatenate([g_seg * 10.0 ** (db_seg / 10.0), g_circ * 10.0 ** (db_circ / 10.0)],
+                                   axis=1),
+            "tau": np.concatenate([np.zeros(r_seg.shape), tau_circ], axis=1),
             # circles partially in the beam (gain < 1) let the rest of the beam through
-            seen = np.take_along_axis(np.concatenate([np.ones(r_seg.shape), g_circ], 1), order, 1)
-            pass_k = 1.0 - seen * (1.0 - tk)
-            before = np.concatenate([np.ones((A, 1)), np.cumprod(pass_k, axis=1)[:, :-1]], axis=1)
-            power = gk * before ** 2 * self._range_law(rk)
-            power = np.where(np.isfinite(rk), power, 0.0)
-            self._deposit(impulses, rk, power)
-            # double bounce of a near-perpendicular facade: ghost at twice its range
-            first_fac = np.take_along_axis(facade_hit, order[:, :1], 1)[:, 0]
-            first_cos = np.take_along_axis(cos_all, order[:, :1], 1)[:, 0]
-            ghost = first_fac & (first_cos > 0.97) & np.isfinite(rk[:, 0])
-            gp = power[:, 0] * 10.0 ** (cfg.ghost_gain_db / 10.0) * 2.0 ** (-cfg.range_exponent)
-            self._deposit(impulses, np.where(ghost, 2.0 * rk[:, 0], np.inf)[:, None],
-                          np.where(ghost, gp, 0.0)[:, None])
-        self._mirror_ghosts(impulses, origin, dirs, centre)
+            "seen": np.concatenate([np.ones(r_seg.shape), g_circ], 1),
+            "facade": np.concatenate([np.broadcast_to(self._is_facade[seg_sel], (A, seg_sel.sum())),
+                                      np.zeros((A, r_seg.shape[1] - seg_sel.sum()), bool),
+                                      np.zeros(r_circ.shape, bool)], axis=1),
+            "cos": np.concatenate([cos_seg, np.zeros(r_circ.shape)], axis=1),
+        }
 
-        # --- spread along range, speckle, clutter, noise ------------------------------------
+    def _impulses(self, hits: dict[str, np.ndarray]) -> np.ndarray:
+        """Received power per range bin ``(A, R + 2)`` before the range spread: hits sorted by
+        range, each dimmed by the two-way transmission of the earlier ones, plus the double
+        bounce of a near-perpendicular facade (a ghost at twice its range)."""
+        cfg = self.cfg
+        ranges = hits["range"]
+        A = ranges.shape[0]
+        k = min(_MAX_HITS, ranges.shape[1])
+        impulses = np.zeros((A, cfg.range_bins + 2))
+        if not k:
+            return impulses
+        order = np.argsort(ranges, axis=1)[:, :k]
+        rk = np.take_along_axis(ranges, order, 1)
+        gk = np.take_along_axis(hits["gain"], order, 1)
+        tk = np.take_along_axis(hits["tau"], order, 1)
+        seen = np.take_along_axis(hits["seen"], order, 1)
+        pass_k = 1.0 - seen * (1.0 - tk)
+        before = np.concatenate([np.ones((A, 1)), np.cumprod(pass_k, axis=1)[:, :-1]], axis=1)
+        power = gk * before ** 2 * self._range_law(rk)
+        power = np.where(np.isfinite(rk), power, 0.0)
+        self._deposit(impulses, rk, power)
+        first_fac = np.take_along_axis(hits["facade"], order[:, :1], 1)[:, 0]
+        first_cos = np.take_along_axis(hits["cos"], order[:, :1], 1)[:, 0]
+        ghost = first_fac & (first_cos > 0.97) & np.isfinite(rk[:, 0])
+        gp = power[:, 0] * 10.0 ** (cfg.ghost_gain_db / 10.0) * 2.0 ** (-cfg.range_exponent)
+        self._deposit(impulses, np.where(ghost, 2.0 * rk[:, 0], np.inf)[:, None],
+                      np.where(ghost, gp, 0.0)[:, None])
+        return impulses
+
+    def _receive(self, impulses: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """The receiver: impulses spread along range, speckle, ground and weather clutter,
+        noise, then log power quantised to uint8 ``(A, R)`` (the blind near bins zeroed)."""
+        cfg, wx = self.cfg, self.weather
+        A, R = impulses.shape[0], cfg.range_bins
         signal = np.zeros((A, R))
         for j, w in enumerate(self._kernel):
             signal[:, j:] += w * impulses[:, : R - j]
@@ -240,7 +260,7 @@ class RadarSimulator:
         low = cfg.noise_floor_db - 6.0
         power_u8 = np.clip((db - low) * (255.0 / cfg.dynamic_range_db), 0, 255).astype(np.uint8)
         power_u8[:, : self._min_bin] = 0
-        return RadarScan.from_azimuths(t_az, encoder, power_u8, cfg.range_res_m)
+        return power_u8
 
     # --- helpers -------------------------------------------------------------------------------
     def _range_law(self, r: np.ndarray) -> np.ndarray:
