@@ -11,7 +11,7 @@ checkpoint from elsewhere cannot run code on load). Everything stored is a tenso
 
 Integrity: ``model_sha256`` (:func:`state_digest`, written at save time) is checked at load, so
 bytes changed inside the weights are refused instead of giving a quietly worse network; NaN or
-Inf weights are refused too. A checkpoint written before the digest existed has none and loads.
+Inf weights are refused too. A checkpoint without a digest loads unverified (logged at debug level).
 """
 from __future__ import annotations
 
@@ -138,7 +138,7 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
 def _check_weights(path: Path, state: dict[str, torch.Tensor], digest: Any) -> None:
     """The stored digest matches the tensors, and every floating tensor is finite."""
     if digest is None:
-        log.debug("%s: no model_sha256 (written before checkpoints carried one); not verified", path)
+        log.debug("%s: no model_sha256; the weights are not verified", path)
     elif not isinstance(digest, str) or digest != state_digest(state):
         raise CheckpointError(f"{path}: the weights do not match the checkpoint's model_sha256 "
                               "(the file was changed or damaged after it was written)")

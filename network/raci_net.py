@@ -67,7 +67,7 @@ class RaciNet(nn.Module):
         if self.prior is PosePrior.IMU_RADAR:
             if not self.radar_encoder.gives_matches:
                 raise ValueError(f"pose_prior=imu_radar needs a radar encoder that gives matches; "
-                                 f"model.radar_encoder={cfg.radar_encoder!r} gives none")
+                                 f"model.radar_encoder={cfg.radar_encoder.value!r} gives none")
             half_m = 0.5 * cfg.radar_px * cfg.radar_res_m
             self.radar_inliers = InlierClassifier(
                 cfg.radar_inlier_hidden_dim, cfg.radar_max_range_m or half_m * 2 ** 0.5)

@@ -29,7 +29,7 @@ def boreas_demo() -> Path:
 
 @pytest.fixture(scope="session")
 def tiny_dataset(tmp_path_factory) -> Path:
-    """configs/sim/tiny.yaml simulated once per session: train/ val/ test/ splits."""
+    """configs/sim/tiny.yaml simulated once per test run: train/ val/ test/ splits."""
     from tiny import simulate_tiny_dataset
 
     return simulate_tiny_dataset(tmp_path_factory.mktemp("tinyds"))

@@ -1,13 +1,12 @@
-"""The engine's code moves keep behaviour: run-sequence's paths (batch and incremental, with
-GNSS) and evaluate's network path give the stored poses, covariances and metrics to 1e-9
-(``reference_run.py``; the reference was written before the moves by ``make_reference.py``).
+"""Moving code keeps behaviour: run-sequence's paths (batch and incremental, with GNSS) and
+evaluate's network path give the stored poses, covariances and metrics to 1e-9
+(``reference_run.py``; the stored reference is ``make_reference.py``'s).
 
-One change is intended: evaluate and run-sequence now smooth through one batch path, and
-evaluate's GNSS run follows run-sequence's (the first pose and the GNSS start priors from every
-fix; before, evaluate took them from the fixes inside the states' span only, which on this
-drive, whose first fix is 0.12 s before the first radar state, moved the first pose by 1.8 m
-and the smoothed poses by up to 0.53 m). So evaluate's GNSS run is held to run-sequence's batch
-GNSS run of the reference (poses, covariances, drift, ATE, NEES) instead of its old numbers.
+evaluate and run-sequence smooth through one batch path, and evaluate's GNSS run is
+run-sequence's (the first pose and the GNSS start priors from every fix, also the one 0.12 s
+before the first radar state of this drive). So evaluate's GNSS run is held to the stored
+run-sequence batch GNSS run (poses, covariances, drift, ATE, NEES), not to stored numbers of its
+own.
 """
 from __future__ import annotations
 

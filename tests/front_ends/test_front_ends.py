@@ -89,7 +89,7 @@ def test_every_registered_front_end_implements_the_interface(network_run):
 
 def test_evaluate_radar_icp_through_the_engine_equals_the_scan_pairs(network_run):
     """baseline:radar-icp's relative poses through the engine are register_scans over the
-    reader's frames, warm-started from the previous frame (as before the move)."""
+    reader's frames, each warm-started from the previous frame's result."""
     from hybrid.baselines.radar_icp import register_scans
     from hybrid.data.frames import build_frames
     from hybrid.data.sequence import BoreasSequence

@@ -205,9 +205,10 @@ def test_initial_velocity_prior_is_as_uncertain_as_the_first_relative_pose():
 
 def test_a_wrong_first_frame_does_not_set_the_speed_of_the_drive(long_tiny_sequence):
     """The first relative pose 1 m (4 m/s) too long, with a covariance that says so: the
-    smoothed first velocity stays within 1 m/s of the truth (the old fixed 0.1 m/s prior on
-    the first frame's velocity kept it 1.4 m/s off here, and 5 m/s off on the embedded default
-    drive, whose speed it bent for the whole drive)."""
+    smoothed first velocity stays within 1 m/s of the truth (a fixed 0.1 m/s prior on the
+    first frame's velocity, whatever the relative pose's covariance, keeps it 1.4 m/s off here,
+    and 5 m/s off on the embedded default drive, whose speed it then bends for the whole
+    drive)."""
     cfg = tiny_config()
     seq = BoreasSequence(long_tiny_sequence, cfg.data)
     frames = build_frames(seq, cfg.data)

@@ -1,4 +1,4 @@
-"""Shared fixtures of the simulator tests: tiny sequences, simulated once per session."""
+"""Shared fixtures of the simulator tests: tiny sequences, simulated once per test run."""
 from __future__ import annotations
 
 import dataclasses
