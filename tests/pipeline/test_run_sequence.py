@@ -355,7 +355,8 @@ def test_evaluate_cache_reuses_network_outputs(tiny_dataset, tiny_checkpoint, tm
     running the network, and gives the same tables."""
     import shutil
 
-    import hybrid.pipeline.evaluate as ev
+    import hybrid.pipeline.evaluate_sequence as one_sequence
+    import hybrid.pipeline.evaluated_model as models
 
     ckpt = tmp_path / "tinynet" / "best.pt"
     ckpt.parent.mkdir()
@@ -369,7 +370,7 @@ def test_evaluate_cache_reuses_network_outputs(tiny_dataset, tiny_checkpoint, tm
     def no_network(*args, **kwargs):
         raise AssertionError("the network ran although its outputs were cached")
 
-    monkeypatch.setattr(ev, "replay_sequence", no_network)
+    monkeypatch.setattr(models, "replay_sequence", no_network)
     assert evaluate([ckpt], tiny_dataset, tmp_path / "ev2", split="val", use_gnss=False,
                     plots=False, cache_dir=cache) == first
     inflated = evaluate([ckpt], tiny_dataset, tmp_path / "ev3", split="val", use_gnss=False,
@@ -381,7 +382,7 @@ def test_evaluate_cache_reuses_network_outputs(tiny_dataset, tiny_checkpoint, tm
     def no_graph(*args, **kwargs):
         raise AssertionError("the factor graph ran although --open-loop-only")
 
-    monkeypatch.setattr(ev, "smooth", no_graph)
+    monkeypatch.setattr(one_sequence, "smooth", no_graph)
     evaluate([ckpt], tiny_dataset, tmp_path / "ev5", split="val", plots=True, cache_dir=cache,
              open_loop_only=True)
     only = json.loads((tmp_path / "ev5" / "results.json").read_text())["tinynet"]["aggregate"]
