@@ -11,7 +11,7 @@ checkpoint from elsewhere cannot run code on load). Everything stored is a tenso
 
 Integrity: ``model_sha256`` (:func:`state_digest`, written at save time) is checked at load, so
 bytes changed inside the weights are refused instead of giving a quietly worse network; NaN or
-Inf weights are refused too. A checkpoint written before the digest existed has none and loads.
+Inf weights are refused too. A checkpoint without a digest loads unverified (logged at debug level).
 """
 from __future__ import annotations
 
@@ -138,7 +138,7 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
 def _check_weights(path: Path, state: dict[str, torch.Tensor], digest: Any) -> None:
     """The stored digest matches the tensors, and every floating tensor is finite."""
     if digest is None:
-        log.debug("%s: no model_sha256 (written before checkpoints carried one); not verified", path)
+        log.debug("%s: no model_sha256; the weights are not verified", path)
     elif not isinstance(digest, str) or digest != state_digest(state):
         raise CheckpointError(f"{path}: the weights do not match the checkpoint's model_sha256 "
                               "(the file was changed or damaged after it was written)")
@@ -158,8 +158,8 @@ def load_model_state(model: torch.nn.Module, ckpt: Checkpoint, path: str | Path 
     """Load ``ckpt.model_state`` into ``model`` strictly; mismatches become CheckpointError."""
     own = model.state_dict()
     state = dict(ckpt.model_state)
-    # Checkpoints written before the output normalisation lack its buffers; the neutral values
-    # (mean 0, std 1, offset 0) make the heads exactly the old ones.
+    # A checkpoint without the output normalisation's buffers gets their neutral values (mean 0,
+    # std 1, offset 0): heads that predict in the targets' own units.
     for key, value in LEGACY_DEFAULT_BUFFERS.items():
         if key in own and key not in state:
             state[key] = torch.full_like(own[key], value)

@@ -205,9 +205,10 @@ def test_initial_velocity_prior_is_as_uncertain_as_the_first_relative_pose():
 
 def test_a_wrong_first_frame_does_not_set_the_speed_of_the_drive(long_tiny_sequence):
     """The first relative pose 1 m (4 m/s) too long, with a covariance that says so: the
-    smoothed first velocity stays within 1 m/s of the truth (the old fixed 0.1 m/s prior on
-    the first frame's velocity kept it 1.4 m/s off here, and 5 m/s off on the embedded default
-    drive, whose speed it bent for the whole drive)."""
+    smoothed first velocity stays within 1 m/s of the truth (a fixed 0.1 m/s prior on the
+    first frame's velocity, whatever the relative pose's covariance, keeps it 1.4 m/s off here,
+    and 5 m/s off on the embedded default drive, whose speed it then bends for the whole
+    drive)."""
     cfg = tiny_config()
     seq = BoreasSequence(long_tiny_sequence, cfg.data)
     frames = build_frames(seq, cfg.data)
@@ -322,7 +323,7 @@ def test_mean_motion_baseline(tiny_dataset, tmp_path):
     """Every frame gets the training split's mean relative pose, its spread as covariance."""
     from hybrid.config import load_config
     from hybrid.errors import DataError
-    from hybrid.pipeline.evaluate import mean_motion
+    from hybrid.pipeline.evaluated_model import mean_motion
 
     cfg = load_config(None)
     mean, std = mean_motion(tiny_dataset / "train", cfg)
@@ -354,7 +355,8 @@ def test_evaluate_cache_reuses_network_outputs(tiny_dataset, tiny_checkpoint, tm
     running the network, and gives the same tables."""
     import shutil
 
-    import hybrid.pipeline.evaluate as ev
+    import hybrid.pipeline.evaluate_sequence as one_sequence
+    import hybrid.pipeline.evaluated_model as models
 
     ckpt = tmp_path / "tinynet" / "best.pt"
     ckpt.parent.mkdir()
@@ -368,7 +370,7 @@ def test_evaluate_cache_reuses_network_outputs(tiny_dataset, tiny_checkpoint, tm
     def no_network(*args, **kwargs):
         raise AssertionError("the network ran although its outputs were cached")
 
-    monkeypatch.setattr(ev, "replay_sequence", no_network)
+    monkeypatch.setattr(models, "replay_sequence", no_network)
     assert evaluate([ckpt], tiny_dataset, tmp_path / "ev2", split="val", use_gnss=False,
                     plots=False, cache_dir=cache) == first
     inflated = evaluate([ckpt], tiny_dataset, tmp_path / "ev3", split="val", use_gnss=False,
@@ -380,7 +382,7 @@ def test_evaluate_cache_reuses_network_outputs(tiny_dataset, tiny_checkpoint, tm
     def no_graph(*args, **kwargs):
         raise AssertionError("the factor graph ran although --open-loop-only")
 
-    monkeypatch.setattr(ev, "smooth", no_graph)
+    monkeypatch.setattr(one_sequence, "smooth", no_graph)
     evaluate([ckpt], tiny_dataset, tmp_path / "ev5", split="val", plots=True, cache_dir=cache,
              open_loop_only=True)
     only = json.loads((tmp_path / "ev5" / "results.json").read_text())["tinynet"]["aggregate"]
