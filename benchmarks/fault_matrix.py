@@ -6,7 +6,8 @@ dropout of consecutive scans, GNSS outliers, a GNSS outage), then ``run-sequence
 on it. Printed per fault: smoothed and smoothed + GNSS KITTI t_err and ATE, their ratio to the
 clean drive, the GNSS fixes the innovation gate rejected, the run's warning lines, and whether
 the targets hold (no crash; smoothed + GNSS <= 1.5x clean for every fault; smoothed <= 1.5x
-clean for the camera blackout, the radar dropout and the 1 s IMU gap).
+clean for the camera blackout, the radar dropout and the 1 s IMU gap; smoothed ATE <= 1.5x clean
+for the 10 s IMU gap). The open-loop ATE is printed beside them.
 
     OMP_NUM_THREADS=1 python benchmarks/fault_matrix.py [--work /work/runs/i17/fault_matrix]
         [--faults clean,imu_gap_5s,...] [--trajectory procedural:500 --weather snow --seed 11]
@@ -79,6 +80,7 @@ class Fault:
     specs: tuple[str, ...] = ()  # simulator fault specs
     edit: Optional[Callable[[Path], None]] = None  # edit of the clean drive's files
     smoothed_target: bool = False  # smoothed <= 1.5x clean is a target for this fault
+    smoothed_ate_target: bool = False  # smoothed ATE <= 1.5x clean is a target for this fault
 
 
 FAULTS = [
@@ -87,6 +89,7 @@ FAULTS = [
     Fault("radar_dropout_5s", edit=lambda s: _drop_radar(s, START_S, START_S + 5), smoothed_target=True),
     Fault("imu_gap_1s", (f"imu_gap:{START_S}:{START_S + 1}",), smoothed_target=True),
     Fault("imu_gap_5s", (f"imu_gap:{START_S}:{START_S + 5}",)),
+    Fault("imu_gap_10s", (f"imu_gap:{START_S}:{START_S + 10}",), smoothed_ate_target=True),
     Fault("gnss_outliers", edit=lambda s: _edit_gnss(s, gnss_outliers)),
     Fault("gnss_outage_20s", edit=lambda s: _edit_gnss(s, gnss_outage)),
     Fault("stamp_jitter_2ms", ("jitter:2000",)),
@@ -163,31 +166,36 @@ def _get(m: dict, traj: str, key: str) -> float:
 def table(rows: list[Row]) -> tuple[str, bool]:
     clean = next((r for r in rows if r.fault == "clean" and r.ok), None)
     ref = {k: _get(clean.metrics, t, k2) for k, (t, k2) in {
-        "s": ("smoothed", "t_err_pct"), "g": ("smoothed_gnss", "t_err_pct"),
+        "o": ("open_loop", "ate_m"), "s": ("smoothed", "t_err_pct"), "g": ("smoothed_gnss", "t_err_pct"),
         "sa": ("smoothed", "ate_m"), "ga": ("smoothed_gnss", "ate_m")}.items()} if clean else {}
-    head = ("| fault | smoothed t_err [%] | ×clean | smoothed ATE [m] | +GNSS t_err [%] | ×clean | "
-            "+GNSS ATE [m] | ×clean | GNSS rejected | warnings | targets |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|")
+    head = ("| fault | open-loop ATE [m] | ×clean | smoothed t_err [%] | ×clean | smoothed ATE [m] | ×clean | "
+            "+GNSS t_err [%] | ×clean | +GNSS ATE [m] | ×clean | GNSS rejected | warnings | targets |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     lines, all_ok = [head], True
     for r in rows:
         fault = next(f for f in FAULTS if f.name == r.fault)
         if not r.ok:
-            lines.append(f"| {r.fault} | crash: {r.error[:80]} | | | | | | | | | **missed** |")
+            lines.append(f"| {r.fault} | crash: {r.error[:80]} | | | | | | | | | | | | **missed** |")
             all_ok = False
             continue
         m = r.metrics
+        o = _get(m, "open_loop", "ate_m")
         s, g = _get(m, "smoothed", "t_err_pct"), _get(m, "smoothed_gnss", "t_err_pct")
         sa, ga = _get(m, "smoothed", "ate_m"), _get(m, "smoothed_gnss", "ate_m")
+        ro = o / ref["o"] if ref else float("nan")
         rs = s / ref["s"] if ref else float("nan")
+        rsa = sa / ref["sa"] if ref else float("nan")
         rg = g / ref["g"] if ref else float("nan")
         rga = ga / ref["ga"] if ref else float("nan")
         # smoothed + GNSS: the t_err ratio (drift) is the target; ATE ratio shown beside it
-        ok = rg <= TARGET_RATIO and (rs <= TARGET_RATIO or not fault.smoothed_target)
+        ok = (rg <= TARGET_RATIO and (rs <= TARGET_RATIO or not fault.smoothed_target)
+              and (rsa <= TARGET_RATIO or not fault.smoothed_ate_target))
         all_ok &= bool(ok)
         rej = m.get("smoothed_gnss", {}).get("gnss_rejected", 0)
         n_fix = m.get("smoothed_gnss", {}).get("gnss_fixes", 0)
-        lines.append(f"| {r.fault} | {s:.2f} | {rs:.2f} | {sa:.2f} | {g:.2f} | {rg:.2f} | {ga:.2f} | "
-                     f"{rga:.2f} | {rej}/{n_fix} | {len(r.warnings)} | {'met' if ok else '**missed**'} |")
+        lines.append(f"| {r.fault} | {o:.2f} | {ro:.2f} | {s:.2f} | {rs:.2f} | {sa:.2f} | {rsa:.2f} | "
+                     f"{g:.2f} | {rg:.2f} | {ga:.2f} | {rga:.2f} | {rej}/{n_fix} | {len(r.warnings)} | "
+                     f"{'met' if ok else '**missed**'} |")
     return "\n".join(lines), all_ok
 
 
