@@ -392,7 +392,12 @@ def marginal_pose_covariances(graph: gtsam.NonlinearFactorGraph, values: gtsam.V
     """
     bayes_tree = graph.linearize(values).eliminateMultifrontal(gtsam.Ordering.OrderingType.COLAMD,
                                                                gtsam.EliminateQR)
-    return np.array([bayes_tree.marginalCovariance(X(k)) for k in range(n_states)])
+    try:
+        return np.array([bayes_tree.marginalCovariance(X(k)) for k in range(n_states)])
+    except RuntimeError:  # the tree's marginals eliminate its shortcuts by Cholesky: QR instead
+        # (an IMU gap of a second or more: its velocities tied only to each other)
+        return np.array([np.linalg.inv(bayes_tree.marginalFactor(X(k), gtsam.EliminateQR).information())
+                         for k in range(n_states)])
 
 
 def result_from_values(t_us: np.ndarray, values: gtsam.Values, use_imu: bool,
