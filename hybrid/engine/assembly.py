@@ -17,7 +17,7 @@ from __future__ import annotations
 import logging
 from collections import deque
 from dataclasses import dataclass
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
@@ -37,9 +37,11 @@ class Interval:
 
     t0_us: int
     t1_us: int
-    radar0: Optional[np.ndarray]  # (P, P) float32 cartesian images
-    radar1: Optional[np.ndarray]
+    radar0: Optional[np.ndarray]  # the scans as the front end prepared them (a network's
+    radar1: Optional[np.ndarray]  # (P, P) float32 cartesian images)
     gap: bool
+    scan0: Any = None  # the scans as pushed (a polar RadarScan or a cartesian image): what the
+    scan1: Any = None  # radar's own yaw reads over an IMU gap (hybrid.engine.radar_yaw)
 
 
 @dataclass
@@ -78,7 +80,7 @@ class FrameAssembler:
         self._cam_choice: dict[int, CameraChoice] = {}
         self.gnss: deque[GnssFix] = deque()
         self.last_t: dict[str, Optional[int]] = {"IMU": None, "radar": None, "camera": None, "GNSS": None}
-        self._prev_radar: Optional[tuple[int, np.ndarray]] = None
+        self._prev_radar: Optional[tuple[int, np.ndarray, Any]] = None
         self.pending: deque[Interval] = deque()
         self.flushing = False
 
@@ -98,9 +100,10 @@ class FrameAssembler:
         self._imu_w.append(omega_b)
         self._imu_a.append(acc_b)
 
-    def add_radar(self, t_us: int, img: np.ndarray) -> None:
-        """A cartesian scan: closes the interval from the previous scan (a gap when the scans
-        lie farther apart than ``max_gap_radar_s``).
+    def add_radar(self, t_us: int, img: np.ndarray, scan: Any = None) -> None:
+        """A scan as the front end prepared it (``img``) and as it was pushed (``scan``): closes
+        the interval from the previous scan (a gap when the scans lie farther apart than
+        ``max_gap_radar_s``).
 
         Raises:
             SyncError: the oldest pending interval waited more than ``max_pending_s``.
@@ -113,10 +116,10 @@ class FrameAssembler:
                             f"{self.max_pending_s} s); push IMU in time order")
         self.last_t["radar"] = t_us
         if self._prev_radar is not None:
-            t_prev, img_prev = self._prev_radar
+            t_prev, img_prev, scan_prev = self._prev_radar
             gap = bool(spans_radar_gap(t_prev, t_us, self.data_cfg.max_gap_radar_s))
-            self.pending.append(Interval(t_prev, t_us, img_prev, img, gap))
-        self._prev_radar = (t_us, img)
+            self.pending.append(Interval(t_prev, t_us, img_prev, img, gap, scan_prev, scan))
+        self._prev_radar = (t_us, img, scan)
 
     def add_camera(self, t_us: int, img: Optional[np.ndarray]) -> None:
         """An image at the network size (None: the model does not read the camera)."""

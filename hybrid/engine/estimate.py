@@ -35,6 +35,8 @@ class PoseEstimate:
         n_gnss: GNSS fixes attached in this interval.
         network_s, graph_s: time spent in the network step and in the graph update [s].
         initial: the first state (the prior at ``T_w_b0``).
+        radar_yaw: the rotation of ``rel_pose_radar`` is the radar's own yaw (an IMU gap inside
+            the frame, :mod:`hybrid.engine.radar_yaw`), and the graph took it as measured.
     """
 
     t_us: int
@@ -54,6 +56,7 @@ class PoseEstimate:
     graph_s: float = 0.0
     initial: bool = False
     rel_masks: Optional[dict[str, np.ndarray]] = None
+    radar_yaw: bool = False
 
     @property
     def imu_only(self) -> bool:

@@ -22,8 +22,12 @@ Degraded input (a warning on the ``hybrid`` logger, never a crash):
   ``max_camera_offset_s`` are flagged camera-missing (one warning per outage);
 * radar scans more than ``max_gap_radar_s`` apart: the interval is propagated with the IMU only
   (``add_state(t, None, imu)``) and the network's temporal state is reset;
-* an IMU gap inside a frame: the network sees the linearly interpolated IMU (as
-  ``resample_imu`` gives it), the graph replaces the IMU factor by its gap bridge;
+* an IMU gap inside a frame: the graph replaces the IMU factor by its gap bridge; a front end
+  whose rotation is the gyro's (the shipped network) gets the radar's own yaw instead
+  (:mod:`hybrid.engine.radar_yaw`: measured from the two scans alone, fed to it as a gap-filled
+  gyro, and its rotation then enters the graph as measured); one whose rotation is its own (a
+  scan matcher) runs as usual (it reads no gyro) and the network of a model that measures its
+  rotation sees the linearly interpolated IMU (as ``resample_imu`` gives it);
 * radar and IMU both missing over an interval: the graph restarts at the next frame from the
   latest estimate moved at constant velocity (``result()`` covers the new segment).
 
@@ -58,6 +62,7 @@ from hybrid.engine.front_end import FrontEnd, FrontEndOutput, RecordedFrontEnd
 from hybrid.engine.graph_step import GraphStep, StateInput
 from hybrid.engine.messages import check_camera, check_pose, check_scan_stamps, check_stamp, check_vector
 from hybrid.engine.network_step import NetworkOutput, NetworkStep
+from hybrid.engine.radar_yaw import RadarYaw, run_with_radar_yaw
 from hybrid.engine.smoothing import pose_frame_extrinsic
 from hybrid.errors import ConfigError, DataError, GraphError, HybridError, SyncError
 
@@ -153,6 +158,8 @@ class Estimator:
             front_end = RecordedFrontEnd(front_end, network_outputs)
         self.front_end: FrontEnd = front_end
         self._uses_camera = front_end.uses_camera
+        self._radar_yaw = RadarYaw(self.data_cfg.radar_cart_px, self.data_cfg.radar_cart_res_m,
+                                   config.model.radar_correlation_max_shift_m)
         self._graph = GraphStep(self.graph_cfg, self.gravity_mps2, self.T_b_r,
                                 self.options.initial_vel_w, self.options.timing_history)
         self.timings = self._graph.timings
@@ -256,9 +263,11 @@ class Estimator:
         """
         self._check_open("radar")
         t = check_stamp("radar", t_us)
-        prepared = self.front_end.prepare_radar(t, check_scan_stamps(t, scan))  # what it reads
+        scan = check_scan_stamps(t, scan)
+        prepared = self.front_end.prepare_radar(t, scan)  # what it reads
         self._frames.check_order("radar", t)
-        self._frames.add_radar(t, prepared)
+        # the radar's own yaw over an IMU gap reads the polar scan (else the checked image)
+        self._frames.add_radar(t, prepared, scan if isinstance(scan, RadarScan) else prepared)
         return self._process()
 
     def push_camera(self, t_us: int, rgb: np.ndarray) -> list[PoseEstimate]:
@@ -345,7 +354,7 @@ class Estimator:
                     (iv.t1_us - iv.t0_us) / US_PER_S, self.data_cfg.max_gap_radar_s)
         samples = imu_samples(imu, iv.t0_us, iv.t1_us)
         imu_gap = has_imu_gap(samples, iv.t0_us, iv.t1_us, self.graph_cfg.imu_max_gap_s)
-        self._warn_imu_gap(imu_gap, iv.t0_us, iv.t1_us)
+        self._warn_imu_gap(imu_gap, False, iv.t0_us, iv.t1_us)
         fixes = self._frames.gnss_for(iv.t0_us, iv.t1_us, first=False, started=True)
         if imu_gap:
             self.T_w_b0 = self._graph.restart(iv.t0_us, iv.t1_us)
@@ -363,23 +372,28 @@ class Estimator:
             return []
         cameras = ((self._frames.choose_camera(iv.t0_us), self._frames.choose_camera(iv.t1_us))
                    if self._uses_camera else (None, None))
+        samples = imu_samples(imu, iv.t0_us, iv.t1_us)
+        imu_gap = has_imu_gap(samples, iv.t0_us, iv.t1_us, self.graph_cfg.imu_max_gap_s)
+        radar_yaw = imu_gap and not self.front_end.measures["rotation_measured"]
+        self._warn_imu_gap(imu_gap, radar_yaw, iv.t0_us, iv.t1_us)
         t_start = time.perf_counter()
-        output = self.front_end.run(iv, imu, cameras)
+        if radar_yaw and not isinstance(self.front_end, RecordedFrontEnd):
+            output = run_with_radar_yaw(self.front_end, self._radar_yaw, iv, imu, cameras,
+                                        self.T_b_r, self._T_b_pose)
+        else:  # (a recorded output of an IMU-gap frame has the radar's yaw already)
+            output = self.front_end.run(iv, imu, cameras)
         net_s = time.perf_counter() - t_start
         pose, cov, cam_ok, _ = output
         self._warn_camera(cam_ok, iv.t0_us, iv.t1_us)
-        meas = network_to_measurement(pose, cov, self._T_b_pose, iv.t0_us, iv.t1_us,
-                                      **self.front_end.measures)
-        samples = imu_samples(imu, iv.t0_us, iv.t1_us)
-        imu_gap = has_imu_gap(samples, iv.t0_us, iv.t1_us, self.graph_cfg.imu_max_gap_s)
-        self._warn_imu_gap(imu_gap, iv.t0_us, iv.t1_us)
+        measures = dict(self.front_end.measures, rotation_measured=True) if radar_yaw else self.front_end.measures
+        meas = network_to_measurement(pose, cov, self._T_b_pose, iv.t0_us, iv.t1_us, **measures)
         out = []
         first = not self._graph.started
         if first:
             out.append(self._graph.start(iv.t0_us, self.T_w_b0, meas))
         fixes = self._frames.gnss_for(iv.t0_us, iv.t1_us, first=first, started=True)
         out.append(self._graph.add(StateInput(iv.t1_us, meas, samples, fixes, used_imu=not imu_gap,
-                                              network=output, network_s=net_s)))
+                                              network=output, network_s=net_s, radar_yaw=radar_yaw)))
         return out
 
     def _warn_camera(self, ok: bool, t0_us: int, t1_us: int) -> None:
@@ -393,9 +407,10 @@ class Estimator:
             log.info("camera back at the radar frame [%d, %d] us", t0_us, t1_us)
         self._camera_out = not ok
 
-    def _warn_imu_gap(self, gap: bool, t0_us: int, t1_us: int) -> None:
+    def _warn_imu_gap(self, gap: bool, radar_yaw: bool, t0_us: int, t1_us: int) -> None:
         if gap and not self._imu_gap_out:
             log.warning("IMU gap (> %.3f s) inside the radar interval [%d, %d] us: the IMU factor "
-                        "is replaced by the graph's gap bridge", self.graph_cfg.imu_max_gap_s,
-                        t0_us, t1_us)
+                        "is replaced by the graph's gap bridge%s", self.graph_cfg.imu_max_gap_s,
+                        t0_us, t1_us, "; the radar's own yaw carries the rotation until the IMU "
+                        "is back" if radar_yaw else "")
         self._imu_gap_out = gap

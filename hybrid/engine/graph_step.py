@@ -42,6 +42,8 @@ class StateInput:
         gnss: the fixes of the interval.
         used_imu: the samples are preintegrated (False: an IMU gap, bridged by the graph).
         network: the network step's output (None over a gap) and the seconds it took.
+        radar_yaw: the measurement's rotation is the radar's own yaw (an IMU gap inside a
+            frame of a front end whose rotation is otherwise the gyro's).
     """
 
     t_us: int
@@ -51,6 +53,7 @@ class StateInput:
     used_imu: bool
     network: Optional[NetworkOutput] = None
     network_s: float = 0.0
+    radar_yaw: bool = False
 
 
 class GraphStep:
@@ -157,7 +160,8 @@ class GraphStep:
             rel_pose_radar=pose, rel_cov_t_rpy_radar=cov, used_radar=net is not None,
             used_camera=bool(cam_ok), used_imu=bool(step is not None and step.used_imu),
             n_gnss=n_gnss, network_s=step.network_s if step is not None else 0.0,
-            graph_s=graph_s, initial=initial, rel_masks=masks)
+            graph_s=graph_s, initial=initial, rel_masks=masks,
+            radar_yaw=bool(step is not None and step.radar_yaw))
         self.latest = rec
         self.n_states += 1
         return rec

@@ -149,16 +149,17 @@ def replay_sequence(seq: BoreasSequence, model, cfg, T_w_b0: np.ndarray,
     T_b_pose = pose_frame_extrinsic(seq.calib, cfg.data)
     pose = np.stack([e.rel_pose_radar for e in net])
     cov = np.stack([e.rel_cov_t_rpy_radar for e in net])
-    measures = est.front_end.measures
-    meas = [network_to_measurement(p, c, T_b_pose, f.t0_us, f.t1_us, **measures)
-            for p, c, f in zip(pose, cov, frames)]
     flags = np.array([[e.used_camera, True] for e in net], dtype=np.float32)
     names = net[0].rel_masks.keys() if net[0].rel_masks else ()
     masks = {k: np.stack([e.rel_masks[k] for e in net]) for k in names}
+    radar_yaw = np.array([e.radar_yaw for e in net], dtype=bool)
+    rel = RelativePoses(frames=frames, pose=pose, cov=cov, masks=masks, flags=flags,
+                        radar_yaw=radar_yaw if radar_yaw.any() else None, **est.front_end.measures)
+    meas = [network_to_measurement(p, c, T_b_pose, f.t0_us, f.t1_us, **rel.measures_of(k))
+            for k, (p, c, f) in enumerate(zip(pose, cov, frames))]
     return Replay(sequence=seq.name, T_w_b0=np.asarray(T_w_b0, float), estimates=out,
                   segments=est.segments(), measurements=meas,
-                  rel=RelativePoses(frames=frames, pose=pose, cov=cov, masks=masks, flags=flags,
-                                    **measures),
+                  rel=rel,
                   network_seconds=float(sum(e.network_s for e in out)),
                   graph_seconds=float(sum(e.graph_s for e in out)))
 

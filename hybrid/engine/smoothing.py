@@ -83,7 +83,7 @@ def body_measurements(rel: RelativePoses, sequence: BoreasSequence, data_cfg: Da
     out = []
     for k, f in enumerate(rel.frames):
         out.append(network_to_measurement(rel.pose[k], rel.cov[k], T_b_r, f.t0_us, f.t1_us,
-                                          rotation_measured=rel.rotation_measured, planar=rel.planar))
+                                          **rel.measures_of(k)))
     return out
 
 

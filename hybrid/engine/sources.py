@@ -24,6 +24,8 @@ class RelativePoses:
     validity (network only). What the front end measured: ``rotation_measured`` (False: the
     rotation is the integrated gyro's) and ``planar`` (a radar alone: no z, roll or pitch); the
     factor graph leaves what was not measured to the IMU (:func:`graphs.factors.learned_covariance`).
+    ``radar_yaw`` ``(N,)`` bool: the frames whose rotation is the radar's own yaw all the same
+    (an IMU gap inside the frame, :mod:`hybrid.engine.radar_yaw`); None: none.
     """
 
     frames: list[EstimationFrame]
@@ -33,6 +35,13 @@ class RelativePoses:
     flags: np.ndarray | None = None
     rotation_measured: bool = True
     planar: bool = False
+    radar_yaw: np.ndarray | None = None
+
+    def measures_of(self, k: int) -> dict[str, bool]:
+        """What frame ``k``'s relative pose measures, as ``hybrid.bridge.network_to_measurement``
+        takes it."""
+        radar_yaw = self.radar_yaw is not None and bool(self.radar_yaw[k])
+        return {"rotation_measured": bool(self.rotation_measured or radar_yaw), "planar": bool(self.planar)}
 
 
 def perturbed_ground_truth(frames: list[EstimationFrame], sigmas_t_r: np.ndarray,
@@ -97,6 +106,8 @@ def save_relative_poses(path: Path, rel: RelativePoses, source: str) -> None:
               "stamps_us": _stamps(rel.frames), "pose": rel.pose, "cov": rel.cov}
     if rel.flags is not None:
         arrays["flags"] = rel.flags
+    if rel.radar_yaw is not None:
+        arrays["radar_yaw"] = rel.radar_yaw
     arrays.update({f"mask_{name}": m for name, m in rel.masks.items()})
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
@@ -125,7 +136,9 @@ def load_relative_poses(path: Path, frames: list[EstimationFrame], source: str
             if pose.shape != (n, 6) or cov.shape != (n, 6, 6):
                 return None, f"pose/cov of shape {pose.shape}/{cov.shape}, expected ({n}, 6)/({n}, 6, 6)"
             flags = np.asarray(z["flags"]) if "flags" in z.files else None
+            radar_yaw = np.asarray(z["radar_yaw"], bool) if "radar_yaw" in z.files else None
             masks = {k[len("mask_"):]: np.asarray(z[k]) for k in z.files if k.startswith("mask_")}
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:  # truncated/foreign
         return None, f"unreadable ({err})"
-    return RelativePoses(frames=frames, pose=pose, cov=cov, masks=masks, flags=flags), ""
+    return RelativePoses(frames=frames, pose=pose, cov=cov, masks=masks, flags=flags,
+                         radar_yaw=radar_yaw), ""
