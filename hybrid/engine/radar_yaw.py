@@ -39,6 +39,7 @@ from network.radar_correlation import MIN_RANGE_M, correlation_translation
 from network.radar_rotation import YAW_PASSES, radar_yaw
 
 PASSES_FROM_ZERO = 6  # without a gyro the first pass is pulled by up to 0.45 of the whole yaw
+YAW_IMAGE_SCALE = 2  # polar scans read at this many times the network's pixels, same extent
 # Roll and pitch of a frame whose rotation is the radar's yaw: the radar sees its plane only; a
 # car's tilt changes by far less than this between two scans. Kept small because the radar's
 # mounting lever arm turns a rotation's variance into translation variance of the body.
@@ -48,39 +49,43 @@ GAP_TILT_SIGMA_RAD = 0.05
 class RadarYaw:
     """The yaw ``T_r_r1`` [rad] of a frame from its two radar scans, and its sigma [rad].
 
+    Polar scans are read at ``YAW_IMAGE_SCALE`` times the network's pixels over the same
+    extent: at 512 px x 0.25 m the per-frame error is half that at 256 px x 0.5 m (on the
+    default drive's straight, 0.034 deg against 0.075 deg; ``network/radar_rotation.py``),
+    and over a gap it is the heading's random walk. Pushed cartesian images are read as they
+    are.
+
     Args:
-        px, res_m: the cartesian images [px, m/px] (the engine's: ``data.radar_cart_px``,
-            ``data.radar_cart_res_m``); the ring used runs to half the image side.
+        px, res_m: the network's cartesian images [px, m/px] (``data.radar_cart_px``,
+            ``data.radar_cart_res_m``); the ring used runs to half their side.
         max_shift_m: the largest translation the correlation searches [m].
     """
 
     def __init__(self, px: int, res_m: float, max_shift_m: float) -> None:
-        self.px, self.res_m = int(px), float(res_m)
-        self.max_range_m = 0.5 * self.px * self.res_m
+        self.cart_res_m = float(res_m)
+        self.px, self.res_m = YAW_IMAGE_SCALE * int(px), float(res_m) / YAW_IMAGE_SCALE
+        self.max_range_m = 0.5 * int(px) * float(res_m)
         self.max_shift_m = float(max_shift_m)
-
-    def _image(self, scan: Any) -> torch.Tensor:
-        from hybrid.data.radar import RadarScan, polar_to_cartesian
-
-        img = polar_to_cartesian(scan, self.px, self.res_m) if isinstance(scan, RadarScan) else scan
-        return torch.from_numpy(np.ascontiguousarray(img, dtype=np.float32))
 
     def measure(self, scan0: Any, scan1: Any, dt_s: float) -> tuple[float, float]:
         """``(yaw, sigma)`` [rad] of the frame from ``scan0`` to ``scan1`` (polar
-        ``RadarScan``, or cartesian images at ``px``) ``dt_s`` [s] apart."""
-        from hybrid.data.radar import RadarScan, polar_to_cartesian_deskewed
+        ``RadarScan``, or cartesian images at the network's size) ``dt_s`` [s] apart."""
+        from hybrid.data.radar import RadarScan, polar_to_cartesian, polar_to_cartesian_deskewed
 
-        a, b = self._image(scan0), self._image(scan1)
+        polar = isinstance(scan0, RadarScan) and isinstance(scan1, RadarScan)
+        res_m = self.res_m if polar else self.cart_res_m
+        a, b = (torch.from_numpy(np.ascontiguousarray(
+            polar_to_cartesian(s, self.px, res_m) if polar else s, dtype=np.float32)) for s in (scan0, scan1))
         zero = torch.zeros((), dtype=torch.float32)
-        fit = radar_yaw(a, b, zero, self.res_m, self.max_range_m, passes=PASSES_FROM_ZERO)
-        if isinstance(scan0, RadarScan) and isinstance(scan1, RadarScan):
+        fit = radar_yaw(a, b, zero, res_m, self.max_range_m, passes=PASSES_FROM_ZERO)
+        if polar:
             yaw0 = float(fit.yaw)
-            t = correlation_translation(a, b, fit.yaw, self.res_m, MIN_RANGE_M, self.max_range_m,
+            t = correlation_translation(a, b, fit.yaw, res_m, MIN_RANGE_M, self.max_range_m,
                                         self.max_shift_m).translation.double().numpy()
             v = (float(t[0]) / dt_s, float(t[1]) / dt_s)
-            da, db = (torch.from_numpy(polar_to_cartesian_deskewed(s, self.px, self.res_m, v, yaw0 / dt_s))
+            da, db = (torch.from_numpy(polar_to_cartesian_deskewed(s, self.px, res_m, v, yaw0 / dt_s))
                       for s in (scan0, scan1))
-            fit = radar_yaw(da, db, fit.yaw, self.res_m, self.max_range_m, passes=YAW_PASSES)
+            fit = radar_yaw(da, db, fit.yaw, res_m, self.max_range_m, passes=YAW_PASSES)
         return float(fit.yaw), float(fit.sigma)
 
 
