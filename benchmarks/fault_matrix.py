@@ -7,7 +7,8 @@ on it. Printed per fault: smoothed and smoothed + GNSS KITTI t_err and ATE, thei
 clean drive, the GNSS fixes the innovation gate rejected, the run's warning lines, and whether
 the targets hold (no crash; smoothed + GNSS <= 1.5x clean for every fault; smoothed <= 1.5x
 clean for the camera blackout, the radar dropout and the 1 s IMU gap; smoothed ATE <= 1.5x clean
-for the 10 s IMU gap). The open-loop ATE is printed beside them.
+for the 10 s IMU gaps, one on a straight and one through the turns). The open-loop ATE is printed
+beside them.
 
     OMP_NUM_THREADS=1 python benchmarks/fault_matrix.py [--work /work/runs/i17/fault_matrix]
         [--faults clean,imu_gap_5s,...] [--trajectory procedural:500 --weather snow --seed 11]
@@ -37,7 +38,8 @@ from hybrid.sim.faults import parse_fault_specs
 from hybrid.sim.writer import simulate_sequence
 
 TARGET_RATIO = 1.5
-START_S = 15.0  # every fault starts this far into the drive (after the first turn-in)
+START_S = 15.0  # the faults start this far into the drive (the default drive: a straight from 0 to 39 s)
+TURNS_S = 39.0  # the default drive turns from 39.5 s to its end (54 s, a roundabout): 184 deg in 39-49 s
 
 
 def _drop_radar(seq: Path, t0_s: float, t1_s: float) -> None:
@@ -90,6 +92,7 @@ FAULTS = [
     Fault("imu_gap_1s", (f"imu_gap:{START_S}:{START_S + 1}",), smoothed_target=True),
     Fault("imu_gap_5s", (f"imu_gap:{START_S}:{START_S + 5}",)),
     Fault("imu_gap_10s", (f"imu_gap:{START_S}:{START_S + 10}",), smoothed_ate_target=True),
+    Fault("imu_gap_10s_turns", (f"imu_gap:{TURNS_S}:{TURNS_S + 10}",), smoothed_ate_target=True),
     Fault("gnss_outliers", edit=lambda s: _edit_gnss(s, gnss_outliers)),
     Fault("gnss_outage_20s", edit=lambda s: _edit_gnss(s, gnss_outage)),
     Fault("stamp_jitter_2ms", ("jitter:2000",)),
