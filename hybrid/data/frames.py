@@ -25,7 +25,9 @@ Gaps (documented behaviour; each kind raises one :class:`GapWarning` per sequenc
 * an IMU gap longer than ``cfg.max_gap_imu_s`` overlapping a frame: the frame is kept with
   ``imu_gap`` set (``imu_resampled`` is interpolated across the gap, ``imu_raw`` has the gap) so
   that the network still gives a relative pose there and the factor graph bridges the missing
-  preintegration; training windows skip such frames (``FrameWindowDataset``);
+  preintegration (the engine gives a front end whose rotation is the gyro's the radar's own yaw
+  there instead, :mod:`hybrid.engine.radar_yaw`); training windows skip such frames
+  (``FrameWindowDataset``);
 * a frame outside the ground-truth pose span: kept, without a target;
 * a camera gap (consecutive images more than ``cfg.max_gap_camera_s`` apart) overlapping the
   frame: kept with ``camera_gap`` set (logged); the stamps inside it have no image within the
