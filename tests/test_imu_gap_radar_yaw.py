@@ -126,4 +126,5 @@ def test_run_sequence_carries_a_6_s_imu_gap_through_a_turn(drives, prior_checkpo
     clean = _run_sequence(drives["clean"], prior_checkpoint, tmp_path / "clean")
     gap = _run_sequence(drives["gap"], prior_checkpoint, tmp_path / "gap")
     for name in ("open_loop", "smoothed"):
-        assert gap[name]["ate_m"] <= 1.5 * clean[name]["ate_m"], (name, gap[name]["ate_m"], clean[name]["ate_m"])
+        assert gap[name]["ate_m"] <= 1.5 * clean[name]["ate_m"], (name, gap[name]["ate_m"],
+                                                                  clean[name]["ate_m"])

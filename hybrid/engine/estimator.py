@@ -385,7 +385,8 @@ class Estimator:
         net_s = time.perf_counter() - t_start
         pose, cov, cam_ok, _ = output
         self._warn_camera(cam_ok, iv.t0_us, iv.t1_us)
-        measures = dict(self.front_end.measures, rotation_measured=True) if radar_yaw else self.front_end.measures
+        measures = dict(self.front_end.measures)
+        measures["rotation_measured"] |= radar_yaw
         meas = network_to_measurement(pose, cov, self._T_b_pose, iv.t0_us, iv.t1_us, **measures)
         out = []
         first = not self._graph.started
