@@ -62,7 +62,7 @@ from hybrid.engine.front_end import FrontEnd, FrontEndOutput, RecordedFrontEnd
 from hybrid.engine.graph_step import GraphStep, StateInput
 from hybrid.engine.messages import check_camera, check_pose, check_scan_stamps, check_stamp, check_vector
 from hybrid.engine.network_step import NetworkOutput, NetworkStep
-from hybrid.engine.radar_yaw import RadarYaw, run_with_radar_yaw
+from hybrid.engine.radar_yaw import GyroFreeYaw, run_with_radar_yaw
 from hybrid.engine.smoothing import pose_frame_extrinsic
 from hybrid.errors import ConfigError, DataError, GraphError, HybridError, SyncError
 
@@ -158,8 +158,8 @@ class Estimator:
             front_end = RecordedFrontEnd(front_end, network_outputs)
         self.front_end: FrontEnd = front_end
         self._uses_camera = front_end.uses_camera
-        self._radar_yaw = RadarYaw(self.data_cfg.radar_cart_px, self.data_cfg.radar_cart_res_m,
-                                   config.model.radar_correlation_max_shift_m)
+        self._radar_yaw = GyroFreeYaw(self.data_cfg.radar_cart_px, self.data_cfg.radar_cart_res_m,
+                                      config.model.radar_correlation_max_shift_m)
         self._graph = GraphStep(self.graph_cfg, self.gravity_mps2, self.T_b_r,
                                 self.options.initial_vel_w, self.options.timing_history)
         self.timings = self._graph.timings

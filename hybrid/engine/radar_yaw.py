@@ -4,8 +4,8 @@ A front end whose rotation is the integrated gyro's (``measures["rotation_measur
 the shipped RaCI-Net, the correlation prior) has no rotation of its own where the IMU stream
 has a gap: the gyro it integrates is the interpolation across the gap, and the graph's IMU
 factor is replaced by a bridge of velocity and bias. Nothing would measure the heading there.
-The scans still do: :class:`RadarYaw` measures the frame's yaw from the two scans alone, with
-no gyro anywhere in the chain:
+The scans still do: :class:`GyroFreeYaw` measures the frame's yaw from the two scans alone,
+with no gyro anywhere in the chain:
 
 1. the yaw from the two cartesian images, started from zero
    (:func:`network.radar_rotation.radar_yaw`, ``PASSES_FROM_ZERO`` passes: each pass leaves a
@@ -46,7 +46,7 @@ YAW_IMAGE_SCALE = 2  # polar scans read at this many times the network's pixels,
 GAP_TILT_SIGMA_RAD = 0.05
 
 
-class RadarYaw:
+class GyroFreeYaw:
     """The yaw ``T_r_r1`` [rad] of a frame from its two radar scans, and its sigma [rad].
 
     Polar scans are read at ``YAW_IMAGE_SCALE`` times the network's pixels over the same
@@ -117,8 +117,8 @@ def with_radar_yaw(output: FrontEndOutput, yaw_rad: float, sigma_rad: float, T_b
     return out_pose, out_cov, cam_ok, masks
 
 
-def run_with_radar_yaw(front_end: Any, yaw: RadarYaw, iv: Any, imu: ImuData, cameras: tuple[Any, Any],
-                       T_b_r: np.ndarray, T_b_pose: np.ndarray) -> FrontEndOutput:
+def run_with_radar_yaw(front_end: Any, yaw: GyroFreeYaw, iv: Any, imu: ImuData,
+                       cameras: tuple[Any, Any], T_b_r: np.ndarray, T_b_pose: np.ndarray) -> FrontEndOutput:
     """``front_end`` on frame ``iv`` (an IMU gap inside) with the radar's own yaw: measured from
     the pushed scans, fed to the front end as a gap-filled gyro, set as the output's rotation."""
     yaw_rad, sigma_rad = yaw.measure(iv.scan0, iv.scan1, frame_dt_s(iv))
