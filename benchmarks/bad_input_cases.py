@@ -193,7 +193,7 @@ def _issue_cases() -> list[Case]:
         Case("imu-gyro-saturated-1s", _run(seq_edit=hostile.gyro_saturated), "error", ("imu_raw.csv", "saturated")),
         Case("radar-one-scan-blank", _run(seq_edit=hostile.blank_scans), "warn", ("blank radar scan",),
              _ate_within(1.5)),
-        Case("radar-every-scan-blank", _run(seq_edit=lambda s: hostile.blank_scans(s, slice(None))), "error"),
+        Case("radar-every-scan-blank", _run(seq_edit=lambda s: hostile.blank_scans(s, slice(None))), "error", ("radar scans unusable",)),
         Case("checkpoint-bytes-flipped", ckpt(flipped), "error", ("flipped.pt", "model_sha256")),
         Case("checkpoint-nan-weights", ckpt(nan), "error", ("nan.pt", "NaN")),
         Case("gnss-empty-with-gnss", _run(gnss=True, seq_edit=hostile.empty_gnss), "error", ("gnss.csv",)),

@@ -127,7 +127,8 @@ def test_one_blank_scan_is_skipped_with_one_warning(seq, tiny_checkpoint, tmp_pa
 def test_every_scan_blank_is_an_error(seq, tiny_checkpoint, tmp_path):
     bad = hostile.copy_sequence(seq, tmp_path)
     hostile.blank_scans(bad, slice(None))
-    one_line_error(*_run(bad, tiny_checkpoint, tmp_path / "out"), bad)
+    n = len(hostile.radar_scans(bad))
+    one_line_error(*_run(bad, tiny_checkpoint, tmp_path / "out"), bad, f"{n} of {n} radar scans unusable")
     assert not (tmp_path / "out" / "metrics.json").exists()
 
 

@@ -132,6 +132,10 @@ def replay_sequence(seq: BoreasSequence, model, cfg, T_w_b0: np.ndarray,
         torch.set_num_threads(threads)
     net = [e for e in out if e.used_radar]
     if not net:
+        n_scans = len(seq.radar_stamps_us)
+        if n_scans - source.radar_skipped < 2:
+            raise DataError(f"{seq.root}: {source.radar_skipped} of {n_scans} radar scans unusable "
+                            "(blank or unreadable): no estimation frame")
         raise DataError(f"{seq.root}: no estimation frame (need >= 2 radar scans with IMU)")
     by_stamps = {(f.t0_us, f.t1_us): f for f in build_frames(seq, cfg.data)}
     frames = []

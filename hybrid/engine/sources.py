@@ -8,6 +8,7 @@ honestly (smoothed must beat open-loop; NEES near the dimension).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 

@@ -38,6 +38,7 @@ class BoreasSource:
         self.seq = seq
         self.gnss_fixes = list(gnss_fixes)
         self.camera = camera
+        self.radar_skipped = 0  # scans that did not decode or were blank (counted as iterated)
         self.calibration = seq.calib
 
     def order(self) -> list[tuple[int, int, int]]:
@@ -69,6 +70,7 @@ class BoreasSource:
                     scan = seq.load_radar(k)
                 except DataError as err:  # an unreadable scan is a dropped scan
                     log.warning("%s: radar scan %d unusable, skipped: %s", seq.name, k, err)
+                    self.radar_skipped += 1
                     continue
                 yield RadarMessage(t_us, scan)
             else:
