@@ -80,6 +80,7 @@ def cmd_run_sequence(args: argparse.Namespace) -> int:
         rerun_path=args.rerun,
         calib_dir=args.calib,
         odometry_bag=args.odometry_bag,
+        layout=args.layout,
     )
     if args.json:
         print_json(summary.metrics)

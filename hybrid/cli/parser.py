@@ -129,12 +129,20 @@ def _add_run_sequence(sub) -> None:
                                    "trajectory, smooth it with IMU preintegration (and GNSS), "
                                    "evaluate both with the KITTI metrics, write trajectories, "
                                    "metrics.json and plots. Without SEQUENCE, simulates a short "
-                                   "seeded default sequence and uses the shipped checkpoint.")
+                                   "seeded default sequence and uses the shipped checkpoint. "
+                                   "A real-radar folder (Oxford, MulRan, RADIATE, Boreas scans; "
+                                   "see 'hybrid inspect') is a radar-only run: the radar's own "
+                                   "yaw and correlation per pair, between factors only, poses in "
+                                   "the radar frame.")
     p.add_argument("sequence", type=Path, nargs="?", default=None,
-                   help="sequence folder or ROS bag (.bag, ROS 2 folder/.db3/.mcap; topics from "
-                        "--set ros.*) (default: simulate the embedded default sequence)")
+                   help="sequence folder, real-radar folder or ROS bag (.bag, ROS 2 folder/.db3/"
+                        ".mcap; topics from --set ros.*) (default: simulate the embedded default "
+                        "sequence)")
     p.add_argument("--calib", type=Path, default=None,
                    help="Boreas calib/ folder for a bag that carries no calibration")
+    p.add_argument("--layout", choices=("boreas", "oxford", "mulran", "radiate"), default=None,
+                   help="read SEQUENCE as this real-radar layout (radar-only run; detected for a "
+                        "folder that is neither a Boreas sequence nor a bag)")
     p.add_argument("--odometry-bag", type=Path, default=None, metavar="BAG",
                    help="also write the smoothed poses as nav_msgs/Odometry (covariance in ROS "
                         "order x y z rx ry rz) to BAG (.bag: ROS 1, else a ROS 2 folder)")

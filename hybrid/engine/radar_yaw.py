@@ -70,23 +70,38 @@ class GyroFreeYaw:
     def measure(self, scan0: Any, scan1: Any, dt_s: float) -> tuple[float, float]:
         """``(yaw, sigma)`` [rad] of the frame from ``scan0`` to ``scan1`` (polar
         ``RadarScan``, or cartesian images at the network's size) ``dt_s`` [s] apart."""
+        yaw, sigma, _ = self.measure_motion(scan0, scan1, dt_s, translate=False)
+        return yaw, sigma
+
+    def measure_motion(self, scan0: Any, scan1: Any, dt_s: float, translate: bool = True,
+                       max_shift_m: float | None = None) -> tuple[float, float, np.ndarray | None]:
+        """``(yaw, sigma, t_xy)``: the yaw and its sigma [rad] as :meth:`measure`, and with
+        ``translate`` the correlation's translation ``t_xy`` [m] (radar frame) of the two
+        polar scans' deskewed images at the final yaw (None otherwise, and for cartesian
+        images). ``max_shift_m``: this pair's search [m] (default: the constructor's)."""
         from hybrid.data.radar import RadarScan, polar_to_cartesian, polar_to_cartesian_deskewed
 
+        shift = self.max_shift_m if max_shift_m is None else float(max_shift_m)
         polar = isinstance(scan0, RadarScan) and isinstance(scan1, RadarScan)
         res_m = self.res_m if polar else self.cart_res_m
         a, b = (torch.from_numpy(np.ascontiguousarray(
             polar_to_cartesian(s, self.px, res_m) if polar else s, dtype=np.float32)) for s in (scan0, scan1))
         zero = torch.zeros((), dtype=torch.float32)
         fit = radar_yaw(a, b, zero, res_m, self.max_range_m, passes=PASSES_FROM_ZERO)
-        if polar:
-            yaw0 = float(fit.yaw)
-            t = correlation_translation(a, b, fit.yaw, res_m, MIN_RANGE_M, self.max_range_m,
-                                        self.max_shift_m).translation.double().numpy()
-            v = (float(t[0]) / dt_s, float(t[1]) / dt_s)
-            da, db = (torch.from_numpy(polar_to_cartesian_deskewed(s, self.px, res_m, v, yaw0 / dt_s))
-                      for s in (scan0, scan1))
-            fit = radar_yaw(da, db, fit.yaw, res_m, self.max_range_m, passes=YAW_PASSES)
-        return float(fit.yaw), float(fit.sigma)
+        if not polar:
+            return float(fit.yaw), float(fit.sigma), None
+        yaw0 = float(fit.yaw)
+        t = correlation_translation(a, b, fit.yaw, res_m, MIN_RANGE_M, self.max_range_m,
+                                    shift).translation.double().numpy()
+        v = (float(t[0]) / dt_s, float(t[1]) / dt_s)
+        da, db = (torch.from_numpy(polar_to_cartesian_deskewed(s, self.px, res_m, v, yaw0 / dt_s))
+                  for s in (scan0, scan1))
+        fit = radar_yaw(da, db, fit.yaw, res_m, self.max_range_m, passes=YAW_PASSES)
+        t_xy = None
+        if translate:  # the deskewed images' shift at the final yaw: both scans at their stamps
+            t_xy = correlation_translation(da, db, fit.yaw, res_m, MIN_RANGE_M, self.max_range_m,
+                                           shift).translation.double().numpy()
+        return float(fit.yaw), float(fit.sigma), t_xy
 
 
 def gap_filled_imu(imu: ImuData, t0_us: int, t1_us: int, yaw_rad: float, R_b_r: np.ndarray) -> ImuData:

@@ -53,6 +53,25 @@ def plot_trajectories(path: Path, trajectories: Mapping[str, Trajectory],
     return _save(fig, path)
 
 
+def plot_radar_frame_trajectories(path: Path, trajectories: Mapping[str, Trajectory],
+                                  title: str = "") -> Path:
+    """Top-down view of radar-frame trajectories (world = the first scan's radar frame: x
+    forward, y right, z down): ahead drawn up and right drawn right, as seen from above."""
+    fig, ax = plt.subplots(figsize=(7, 7))
+    styles = {"ground truth": dict(color="k", lw=2.0), "open loop": dict(color="tab:red", lw=1.2),
+              "smoothed": dict(color="tab:blue", lw=1.2, ls="--")}
+    for name, traj in trajectories.items():
+        xy = traj.positions[:, :2]
+        ax.plot(xy[:, 1], xy[:, 0], marker=".", ms=4, label=name, **styles.get(name, {}))
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("right of the first scan [m]")
+    ax.set_ylabel("ahead of the first scan [m]")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title(title or "trajectories (top-down, radar frame)")
+    return _save(fig, path)
+
+
 def plot_segment_errors(path: Path, metrics: Mapping[str, Mapping]) -> Path:
     """Translation and rotation error vs KITTI segment length per trajectory."""
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))

@@ -62,6 +62,8 @@ RUN_OUTPUTS = ("metrics.json", "config.yaml",
                                     ("kitti_2d/gt/", "radar"), ("kitti_3d/", "applanix"),
                                     ("kitti_3d/gt/", "applanix"))),
                "trajectories/smoothed_cov.csv", "trajectories/smoothed_gnss_cov.csv",
+               # a radar-only run's ground truth (hybrid.pipeline.radar_only_run)
+               "trajectories/ground_truth_radar.tum", "trajectories/ground_truth_radar.txt",
                *(f"plots/{p}.png" for p in ("trajectories", "segment_errors", "attention_masks",
                                             "covariance_ellipses")))
 
@@ -126,7 +128,7 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
                  progress: bool = True, initial_pose: str | None = None,
                  rerun_path: str | Path | None = None,
                  front_end: str | Path | None = None, calib_dir: str | Path | None = None,
-                 odometry_bag: str | Path | None = None) -> RunSummary:
+                 odometry_bag: str | Path | None = None, layout: str | None = None) -> RunSummary:
     """Replay one sequence through the engine (front end, bridge, graph); smooth; evaluate where
     ground truth exists; write, plot (and, with ``rerun_path``, record for the Rerun viewer).
 
@@ -138,8 +140,20 @@ def run_sequence(sequence: str | Path | None = None, checkpoint: str | Path | No
     says that no error can be computed. A ROS bag ``sequence`` is read in place (nothing is
     written beside it) with the effective config's ``ros:`` topics (``calib_dir``: the calibration of a bag that carries none);
     ``odometry_bag``: the smoothed poses also written there as ``nav_msgs/Odometry``.
+    A real-radar layout folder (``layout`` given, or a folder that is neither a Boreas sequence
+    nor a bag) is a radar-only run (:mod:`hybrid.pipeline.radar_only_run`).
     """
     from hybrid.front_ends import resolve_front_end
+    from hybrid.pipeline import radar_only_run
+
+    if layout is not None and sequence is None:
+        raise ConfigError(f"--layout {layout}: give the radar folder to read")
+    if radar_only_run.radar_only_requested(sequence, layout):
+        radar_only_run.check_no_sensor_options(Path(sequence), {
+            "--front-end": front_end, "--checkpoint": checkpoint, "--gnss": use_gnss,
+            "--initial-pose": initial_pose, "--rerun": rerun_path, "--calib": calib_dir,
+            "--odometry-bag": odometry_bag})
+        return radar_only_run.run_radar_only(sequence, layout, out_dir, mode, config_path, overrides)
 
     if rerun_path is not None:
         viewer.require_rerun()
