@@ -31,7 +31,7 @@ from hybrid.engine.radar_only import (RADAR_ONLY_SIGMAS, RadarOnlyEstimate, comp
 from hybrid.errors import ConfigError, DataError
 from hybrid.outdir import RunOutputs, check_output_dir, remove_stale_temps, write_output_text
 from hybrid.pipeline import plots
-from hybrid.pipeline.run_sequence import RUN_OUTPUTS, RunSummary, _write_cov_csv
+from hybrid.pipeline.run_sequence import RUN_OUTPUTS, RunSummary, write_cov_csv
 from hybrid.trajectory import Trajectory, as_text, write_kitti, write_tum
 from hybrid.trajectory_errors import ate
 
@@ -137,7 +137,7 @@ def write_outputs(stage: Path, rec: RadarRecording, est: RadarOnlyEstimate, gt: 
     for name, traj in named.items():
         files.append(write_output_text(traj_dir / f"{name}_radar.tum", as_text(write_tum, traj, frame="radar")))
         files.append(write_output_text(traj_dir / f"{name}_radar.txt", as_text(write_kitti, traj)))
-    files.append(_write_cov_csv(traj_dir / "smoothed_cov.csv", est.result.t_us, est.result.cov_rot_trans))
+    files.append(write_cov_csv(traj_dir / "smoothed_cov.csv", est.result.t_us, est.result.cov_rot_trans))
     files.append(write_output_text(stage / "metrics.json", json.dumps(metrics, indent=2)))
     files.append(write_output_text(stage / "config.yaml", to_yaml(cfg)))
     files.append(plots.plot_radar_frame_trajectories(

@@ -78,7 +78,7 @@ class RunSummary:
     files: list[Path] = field(default_factory=list)
 
 
-def _write_cov_csv(path: Path, t_us: np.ndarray, cov: np.ndarray) -> Path:
+def write_cov_csv(path: Path, t_us: np.ndarray, cov: np.ndarray) -> Path:
     comps = ["rot_x", "rot_y", "rot_z", "t_x", "t_y", "t_z"]
     header = "t_us," + ",".join(f"c_{a}_{b}" for a in comps for b in comps)
     lines = [header] + [f"{int(t)}," + ",".join(f"{v:.9g}" for v in c.ravel())
@@ -313,7 +313,7 @@ def _write_results(out_dir: Path, seq: BoreasSequence, est, cfg, gt, metrics: di
             metrics[name]["error"] = NO_GT
         files += result.write_trajectories(traj_dir)
     for name, run in est.runs.items():
-        files.append(_write_cov_csv(traj_dir / f"{name}_cov.csv", run.result.t_us,
+        files.append(write_cov_csv(traj_dir / f"{name}_cov.csv", run.result.t_us,
                                     run.result.cov_rot_trans))
     files.append(write_output_text(out_dir / "metrics.json", json.dumps(metrics, indent=2)))
     files.append(write_output_text(out_dir / "config.yaml", to_yaml(cfg)))
