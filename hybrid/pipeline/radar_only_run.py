@@ -135,7 +135,8 @@ def write_outputs(stage: Path, rec: RadarRecording, est: RadarOnlyEstimate, gt: 
              **({"ground_truth": gt} if gt is not None else {})}
     files: list[Path] = []
     for name, traj in named.items():
-        files.append(write_output_text(traj_dir / f"{name}_radar.tum", as_text(write_tum, traj, frame="radar")))
+        tum = as_text(write_tum, traj, frame="radar")
+        files.append(write_output_text(traj_dir / f"{name}_radar.tum", tum))
         files.append(write_output_text(traj_dir / f"{name}_radar.txt", as_text(write_kitti, traj)))
     files.append(write_cov_csv(traj_dir / "smoothed_cov.csv", est.result.t_us, est.result.cov_rot_trans))
     files.append(write_output_text(stage / "metrics.json", json.dumps(metrics, indent=2)))
