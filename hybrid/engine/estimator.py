@@ -62,6 +62,7 @@ from hybrid.engine.front_end import FrontEnd, FrontEndOutput, RecordedFrontEnd
 from hybrid.engine.graph_step import GraphStep, StateInput
 from hybrid.engine.messages import check_camera, check_pose, check_scan_stamps, check_stamp, check_vector
 from hybrid.engine.network_step import NetworkOutput, NetworkStep
+from hybrid.engine.outages import OutageLog
 from hybrid.engine.radar_yaw import GyroFreeYaw, run_with_radar_yaw
 from hybrid.engine.smoothing import pose_frame_extrinsic
 from hybrid.errors import ConfigError, DataError, GraphError, HybridError, SyncError
@@ -173,8 +174,8 @@ class Estimator:
                                       self.options.camera_latency_s, self.options.max_pending_s)
         self._graph.clear()
         self.front_end.reset()
-        self._camera_out = False
-        self._imu_gap_out = False
+        self._outages = OutageLog(self._uses_camera, self.data_cfg.max_camera_offset_s,
+                                  self.graph_cfg.imu_max_gap_s)
         self._flushed = False
 
     def _check_open(self, sensor: str) -> None:
@@ -354,7 +355,7 @@ class Estimator:
                     (iv.t1_us - iv.t0_us) / US_PER_S, self.data_cfg.max_gap_radar_s)
         samples = imu_samples(imu, iv.t0_us, iv.t1_us)
         imu_gap = has_imu_gap(samples, iv.t0_us, iv.t1_us, self.graph_cfg.imu_max_gap_s)
-        self._warn_imu_gap(imu_gap, False, iv.t0_us, iv.t1_us)
+        self._outages.imu_gap(imu_gap, False, iv.t0_us, iv.t1_us)
         fixes = self._frames.gnss_for(iv.t0_us, iv.t1_us, first=False, started=True)
         if imu_gap:
             self.T_w_b0 = self._graph.restart(iv.t0_us, iv.t1_us)
@@ -375,7 +376,7 @@ class Estimator:
         samples = imu_samples(imu, iv.t0_us, iv.t1_us)
         imu_gap = has_imu_gap(samples, iv.t0_us, iv.t1_us, self.graph_cfg.imu_max_gap_s)
         radar_yaw = imu_gap and not self.front_end.measures["rotation_measured"]
-        self._warn_imu_gap(imu_gap, radar_yaw, iv.t0_us, iv.t1_us)
+        self._outages.imu_gap(imu_gap, radar_yaw, iv.t0_us, iv.t1_us)
         t_start = time.perf_counter()
         if radar_yaw and not isinstance(self.front_end, RecordedFrontEnd):
             output = run_with_radar_yaw(self.front_end, self._radar_yaw, iv, imu, cameras,
@@ -384,7 +385,7 @@ class Estimator:
             output = self.front_end.run(iv, imu, cameras)
         net_s = time.perf_counter() - t_start
         pose, cov, cam_ok, _ = output
-        self._warn_camera(cam_ok, iv.t0_us, iv.t1_us)
+        self._outages.camera(cam_ok, iv.t0_us, iv.t1_us)
         measures = dict(self.front_end.measures)
         measures["rotation_measured"] |= radar_yaw
         meas = network_to_measurement(pose, cov, self._T_b_pose, iv.t0_us, iv.t1_us, **measures)
@@ -396,22 +397,3 @@ class Estimator:
         out.append(self._graph.add(StateInput(iv.t1_us, meas, samples, fixes, used_imu=not imu_gap,
                                               network=output, network_s=net_s, radar_yaw=radar_yaw)))
         return out
-
-    def _warn_camera(self, ok: bool, t0_us: int, t1_us: int) -> None:
-        if not self._uses_camera:
-            return
-        if not ok and not self._camera_out:
-            log.warning("camera missing for the radar frame [%d, %d] us (no image within %.3f s "
-                        "of a radar stamp): the network runs with the camera flagged missing "
-                        "until it is back", t0_us, t1_us, self.data_cfg.max_camera_offset_s)
-        elif ok and self._camera_out:
-            log.info("camera back at the radar frame [%d, %d] us", t0_us, t1_us)
-        self._camera_out = not ok
-
-    def _warn_imu_gap(self, gap: bool, radar_yaw: bool, t0_us: int, t1_us: int) -> None:
-        if gap and not self._imu_gap_out:
-            log.warning("IMU gap (> %.3f s) inside the radar interval [%d, %d] us: the IMU factor "
-                        "is replaced by the graph's gap bridge%s", self.graph_cfg.imu_max_gap_s,
-                        t0_us, t1_us, "; the radar's own yaw carries the rotation until the IMU "
-                        "is back" if radar_yaw else "")
-        self._imu_gap_out = gap
