@@ -332,3 +332,17 @@ def test_range_offset_moves_the_cartesian_return() -> None:
         row = image[:1200, 1200]  # straight ahead, from the far edge down to the centre
         peak_m = (1200 - 0.5 - float(np.argmax(row))) * res
         assert peak_m == pytest.approx(expect_m, abs=0.011)
+
+
+def test_a_recording_is_a_message_source_of_its_scans(tmp_path):
+    from hybrid.sources.layout import LayoutSource
+
+    folder = real("radiate-tiny-foggy")
+    source = LayoutSource(folder)
+    msgs = list(source)
+    rec = source.recording
+    assert [m.kind for m in msgs] == ["radar"] * len(rec) and source.radar_skipped == 0
+    assert [m.t_us for m in msgs] == [int(t) for t in rec.stamps_us]
+    np.testing.assert_array_equal(msgs[3].scan.power, rec.load(3).power)
+    with pytest.raises(DataError):
+        LayoutSource(tmp_path)  # matches no layout: the layouts' one line
