@@ -44,8 +44,10 @@ simulated test drives (140 frames each, deskewed; ``benchmarks/radar_rotation_qu
 ``drawn turned``) the per-frame spread drops from 0.094 / 0.111 / 0.093 to 0.080 / 0.102 /
 0.073 deg and the constant part of the error from +0.005 / +0.003 / -0.019 to -0.001 / -0.002 /
 -0.016 deg per frame; a scale error of the measured yaw (-5 %, -1 %, -0.8 % of the true yaw on
-night, overcast and sunny) is untouched by it, by the deskew and by the start, and is not
-explained here.
+night, overcast and sunny) is untouched by it, by the deskew and by the start. It is not the
+estimator's: on a pure rotation (a simulated scan against itself with its encoder counts turned
+by 4-23 counts, 0.26-1.48 deg) the drawn chain recovers the angle to 0.003 deg, slope 0.9999; it
+comes with the scene's motion between the scans.
 
 Nothing here has weights or a gradient.
 """
