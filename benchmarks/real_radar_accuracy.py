@@ -15,6 +15,9 @@ Methods:
   (0.25 deg steps, then 0.05 deg around the best, a parabola through the best three), since no
   gyro gives the yaw here; the translation is the one at the best yaw. Cartesian images: the
   shipped model's 256 px at 0.5 m (the 2.5-64 m ring) and 512 px at 0.25 m (same range).
+* ``run-sequence radar-only``: the chain of ``hybrid run-sequence DIR`` on a real-radar folder
+  (:class:`hybrid.engine.radar_only.RadarOnlyFrontEnd`: the gyro-free yaw, the correlation at it,
+  both on deskewed images), per pair.
 * ``radar-icp``, ``kiss-icp``: the project's baselines with their settings, on the polar scans
   (k strongest returns per azimuth). KISS-ICP runs as odometry over the scans of the rate (every
   other scan: the even and the odd scans as two runs); also once with coarser voxels
@@ -47,6 +50,7 @@ from hybrid.data.layouts import open_recording  # noqa: E402
 from hybrid.data.layouts.base import average_bins  # noqa: E402
 from hybrid.data.layouts.oxford import ground_truth_pose, read_radar_odometry  # noqa: E402
 from hybrid.data.radar import RadarScan, polar_to_cartesian  # noqa: E402
+from hybrid.engine.radar_only import RadarOnlyFrontEnd  # noqa: E402
 from hybrid.geometry import inverse  # noqa: E402
 from network.radar_correlation import MIN_RANGE_M, correlation_translation  # noqa: E402
 
@@ -155,6 +159,14 @@ def evaluate(root: Path) -> tuple[list[Row], dict[str, Pairs], int, dict[str, fl
             name = f"correlation {'yaw search' if search else 'yaw 0'}, {px} px x {res} m"
             methods[name] = (lambda rate, pairs, im=images, r=res, s=search:
                              pairwise(scans, pairs, lambda i, j: correlation_pose(im[i], im[j], r, s)))
+    radar_only = RadarOnlyFrontEnd()
+    prepared = [radar_only.prepare(s) for s in scans]
+
+    def radar_only_pose(i: int, j: int) -> np.ndarray:
+        m = radar_only.measure(i, prepared[i], prepared[j], int(rec.stamps_us[i]), int(rec.stamps_us[j]))
+        return planar(np.array([m.x_m, m.y_m]), m.yaw_rad)
+    methods["run-sequence radar-only, 512 px x 0.25 m"] = (
+        lambda rate, pairs: pairwise(scans, pairs, radar_only_pose))
     methods["radar ICP (IcpConfig defaults)"] = (
         lambda rate, pairs: pairwise(scans, pairs, lambda i, j: register_scans(scans[i], scans[j])))
     methods["KISS-ICP (KissIcpConfig defaults)"] = (
