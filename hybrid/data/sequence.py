@@ -104,7 +104,88 @@ def radar_range_res_m(name: str, metadata: dict[str, Any], override: float | Non
     return RADAR_RANGE_RES_NEW_M if match.group(1) >= RADAR_RES_CHANGE_DATE else RADAR_RANGE_RES_M
 
 
-class BoreasSequence:
+class BoreasFiles:
+    """What a Boreas-layout recording reads from its text files under ``root``: a sequence folder,
+    or the files a ROS bag carries (:class:`hybrid.data.fileio.CarriedPath`, read by
+    :class:`hybrid.ros.bag.BagRecording`): ``metadata.yaml``, the weather and the radar bin size
+    it gives, the ground-truth pose tables (read once, cached) and the check that the IMU covers
+    the radar scans. A subclass sets ``root``, ``cfg``, ``name``, ``_poses = {}``,
+    ``radar_stamps_us``, ``imu_path`` and ``imu_body()``.
+    """
+
+    root: Any
+    cfg: DataConfig
+    _poses: dict[str, PoseTable]
+
+    @functools.cached_property
+    def metadata(self) -> dict[str, Any]:
+        """Contents of ``metadata.yaml`` (``{}`` when absent, as in real Boreas)."""
+        path = self.root / METADATA_FILE
+        if not path.is_file():
+            return {}
+        try:
+            data = load_yaml_text(path.read_text(), str(path))
+        except ConfigError as err:
+            raise DataError(str(err)) from err
+        except (OSError, UnicodeDecodeError) as err:
+            raise DataError(f"{path}: not readable: {err}") from err
+        if data is None:
+            return {}
+        if not isinstance(data, dict):
+            raise DataError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
+        return data
+
+    @property
+    def weather(self) -> str:
+        """Weather from ``metadata.yaml``, else the known-sequence table, else ``"unknown"``."""
+        return sequence_weather(self.name, self.metadata)
+
+    @functools.cached_property
+    def range_res_m(self) -> float:
+        """Radar range bin size [m] (see :func:`radar_range_res_m`)."""
+        return radar_range_res_m(self.name, self.metadata, self.cfg.radar_range_res_m)
+
+    def pose_path(self, sensor: str):
+        if sensor not in POSE_FILES:
+            raise DataError(f"{self.name}: unknown pose sensor {sensor!r}, expected one of "
+                            f"{sorted(POSE_FILES)}")
+        return self.root / "applanix" / POSE_FILES[sensor]
+
+    def has_poses(self, sensor: str) -> bool:
+        return self.pose_path(sensor).is_file()
+
+    def poses(self, sensor: str = "radar") -> PoseTable:
+        """Ground-truth poses ``T_enu_<sensor>``; sensor in radar/camera/lidar/applanix.
+
+        Raises:
+            DataError: the pose file is missing or malformed (names it).
+        """
+        if sensor not in self._poses:
+            path = self.pose_path(sensor)
+            if not path.is_file():
+                raise DataError(f"{path}: ground-truth pose file not found")
+            self._poses[sensor] = read_pose_csv(path)
+        return self._poses[sensor]
+
+    def check_tables(self, last_scan: str) -> None:
+        """The IMU reaches the last radar scan (named ``last_scan`` in the message) and every
+        ground-truth pose table reads.
+
+        Raises:
+            SyncError: the IMU ends more than ``data.max_gap_radar_s`` before the last scan (a frame
+                needs IMU up to its end); DataError / SyncError of the pose tables.
+        """
+        imu = self.imu_body()
+        late_us = int(self.radar_stamps_us[-1]) - int(imu.t_us[-1])
+        if late_us > self.cfg.max_gap_radar_s * US_PER_S:
+            raise SyncError(f"{self.imu_path}: IMU ends at {int(imu.t_us[-1])} µs, {late_us / US_PER_S:.3g} s "
+                            f"before the last radar scan{last_scan}; the file is cut short")
+        for sensor in POSE_FILES:
+            if self.has_poses(sensor):
+                self.poses(sensor)
+
+
+class BoreasSequence(BoreasFiles):
     """Lazy reader of one Boreas sequence folder (see the module docstring for the layout).
 
     Attributes:
@@ -148,36 +229,6 @@ class BoreasSequence:
     def name(self) -> str:
         return self.root.name
 
-    # --- metadata -----------------------------------------------------------------------------
-
-    @functools.cached_property
-    def metadata(self) -> dict[str, Any]:
-        """Contents of ``metadata.yaml`` (``{}`` when absent, as in real Boreas)."""
-        path = self.root / METADATA_FILE
-        if not path.is_file():
-            return {}
-        try:
-            data = load_yaml_text(path.read_text(), str(path))
-        except ConfigError as err:
-            raise DataError(str(err)) from err
-        except (OSError, UnicodeDecodeError) as err:
-            raise DataError(f"{path}: not readable: {err}") from err
-        if data is None:
-            return {}
-        if not isinstance(data, dict):
-            raise DataError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
-        return data
-
-    @property
-    def weather(self) -> str:
-        """Weather from ``metadata.yaml``, else the known-sequence table, else ``"unknown"``."""
-        return sequence_weather(self.name, self.metadata)
-
-    @functools.cached_property
-    def range_res_m(self) -> float:
-        """Radar range bin size [m] (see :func:`radar_range_res_m`)."""
-        return radar_range_res_m(self.name, self.metadata, self.cfg.radar_range_res_m)
-
     @property
     def radar_bins(self) -> int | None:
         """Number of range bins declared by ``metadata.yaml`` (None when unknown)."""
@@ -193,27 +244,6 @@ class BoreasSequence:
     def calib(self) -> Calibration:
         return read_calibration(self.root / "calib")
 
-    def pose_path(self, sensor: str) -> Path:
-        if sensor not in POSE_FILES:
-            raise DataError(f"{self.name}: unknown pose sensor {sensor!r}, expected one of "
-                            f"{sorted(POSE_FILES)}")
-        return self.root / "applanix" / POSE_FILES[sensor]
-
-    def has_poses(self, sensor: str) -> bool:
-        return self.pose_path(sensor).is_file()
-
-    def poses(self, sensor: str = "radar") -> PoseTable:
-        """Ground-truth poses ``T_enu_<sensor>``; sensor in radar/camera/lidar/applanix.
-
-        Raises:
-            DataError: the pose file is missing or malformed (names it).
-        """
-        if sensor not in self._poses:
-            path = self.pose_path(sensor)
-            if not path.is_file():
-                raise DataError(f"{path}: ground-truth pose file not found")
-            self._poses[sensor] = read_pose_csv(path)
-        return self._poses[sensor]
 
     @property
     def imu_path(self) -> Path:
@@ -281,17 +311,9 @@ class BoreasSequence:
             DataError, SyncError, CalibrationError: the first problem found (names the file).
         """
         _ = self.metadata, self.range_res_m, self.calib
-        imu = self.imu_body()
-        late_us = int(self.radar_stamps_us[-1]) - int(imu.t_us[-1])
-        if late_us > self.cfg.max_gap_radar_s * US_PER_S:  # a frame needs IMU up to its end
-            raise SyncError(f"{self.imu_path}: IMU ends at {int(imu.t_us[-1])} µs, {late_us / US_PER_S:.3g} s "
-                            f"before the last radar scan ({self._radar_paths[-1].name}); the file is "
-                            "cut short")
+        self.check_tables(f" ({self._radar_paths[-1].name})")
         check_stamp_range(self.root / "radar", self.radar_stamps_us, "radar file-name")
         check_stamp_range(self.root / "camera", self.camera_stamps_us, "camera file-name")
-        for sensor in POSE_FILES:
-            if self.has_poses(sensor):
-                self.poses(sensor)
         self.gnss()
         decode_radar_png(self._radar_paths[0], self.range_res_m, self.radar_bins)  # blank is fine
         if self._camera_paths:

@@ -1,6 +1,6 @@
 """ROS bag files: which path is a bag, one open bag to read or to write, and the pieces every
 reader of the project's bags shares (topic type checks, radar messages that do not decode, the
-text files a bag carries on ``ros.files_topic``). ``rosbags`` (extra ``[ros]``) does the I/O.
+text files a bag carries on ``ros.files_topic``, the IMU and GNSS tables). ``rosbags`` (extra ``[ros]``) does the I/O.
 
 Which bag: a path ending in ``.bag`` is ROS 1; a folder with a rosbag2 ``metadata.yaml`` (or a
 ``.db3``/``.mcap`` file inside one) is ROS 2.
@@ -11,8 +11,14 @@ import logging
 from pathlib import Path
 from typing import Any, Iterator
 
+import numpy as np
 import yaml
 
+from hybrid.data.calib import Calibration
+from hybrid.data.config import DataConfig, ImuFile
+from hybrid.data.gnss import GnssFixes
+from hybrid.data.imu import ImuData, ImuFrame, to_body
+from hybrid.data.plausibility import check_imu_plausible
 from hybrid.data.radar import RadarScan
 from hybrid.data.sequence import METADATA_FILE
 from hybrid.errors import ConfigError, DataError
@@ -180,12 +186,57 @@ def check_topics(reader: BagReader, ros: RosConfig) -> dict[str, str]:
     return types
 
 
-def imu_frame(bag: Path, msg: Any, ros: RosConfig) -> str:
-    """The frame id of an IMU message: ``ros.imu_frame_id`` (raw IMU frame) or
-    ``ros.body_frame_id``; any other is refused (one line naming the bag and the stamp)."""
-    frame = str(msg.header.frame_id)
-    if frame not in (ros.imu_frame_id, ros.body_frame_id):
-        raise DataError(f"{bag}: IMU message at {m.stamp_us(msg)} µs in frame {frame!r}; expected "
-                        f"ros.imu_frame_id {ros.imu_frame_id!r} (raw IMU frame) or ros.body_frame_id "
-                        f"{ros.body_frame_id!r}")
-    return frame
+class BagTables:
+    """The IMU samples (by frame id) and the GNSS fixes of a bag's messages, collected as the
+    messages pass (:meth:`add`); the same tables for the folder import, the recording read in
+    place and the streaming source's IMU check.
+
+    IMU messages must be in ``ros.imu_frame_id`` (the raw IMU frame) or ``ros.body_frame_id``;
+    any other frame is refused in one line naming the bag and the stamp.
+    """
+
+    def __init__(self, bag: Path, ros: RosConfig) -> None:
+        self.bag, self.ros = bag, ros
+        self.imu: dict[str, list[tuple[int, np.ndarray, np.ndarray]]] = {}
+        self.fixes: list[tuple[int, np.ndarray, np.ndarray]] = []
+
+    def add(self, topic: str, msg: Any) -> None:
+        """Take the message if it is on the IMU or the GNSS topic."""
+        ros = self.ros
+        if topic == ros.imu_topic:
+            frame = str(msg.header.frame_id)
+            if frame not in (ros.imu_frame_id, ros.body_frame_id):
+                raise DataError(f"{self.bag}: IMU message at {m.stamp_us(msg)} µs in frame {frame!r}; "
+                                f"expected ros.imu_frame_id {ros.imu_frame_id!r} (raw IMU frame) or "
+                                f"ros.body_frame_id {ros.body_frame_id!r}")
+            self.imu.setdefault(frame, []).append(m.imu_from_message(msg))
+        elif topic == ros.gnss_topic:
+            fix = m.navsatfix_to_utm(msg, ros.utm_zone, ros.utm_north)
+            if fix is not None:
+                self.fixes.append(fix)
+
+    def imu_data(self, frame: str) -> ImuData:
+        """The samples in ``frame`` (an id of :attr:`imu`), sorted by stamp, gravity included."""
+        rows = sorted(self.imu[frame], key=lambda r: r[0])
+        return ImuData(np.array([r[0] for r in rows], np.int64), np.stack([r[1] for r in rows]),
+                       np.stack([r[2] for r in rows]),
+                       ImuFrame.IMU if frame == self.ros.imu_frame_id else ImuFrame.APPLANIX, True)
+
+    def imu_body(self, data: DataConfig, calib: Calibration, where: str) -> ImuData:
+        """Body-frame samples, checked as a folder's IMU file is
+        (:func:`hybrid.data.plausibility.check_imu_plausible`); messages in both frames:
+        ``data.imu_file`` picks which."""
+        ros = self.ros
+        raw = ros.imu_frame_id in self.imu and (data.imu_file is ImuFile.IMU_RAW
+                                                or ros.body_frame_id not in self.imu)
+        body = to_body(self.imu_data(ros.imu_frame_id if raw else ros.body_frame_id), calib)
+        check_imu_plausible(body, where)  # units, frame, gravity: refused in one line
+        return body
+
+    def gnss(self) -> GnssFixes | None:
+        """The fixes sorted by stamp (None without any)."""
+        if not self.fixes:
+            return None
+        fixes = sorted(self.fixes, key=lambda g: g[0])
+        return GnssFixes(np.array([g[0] for g in fixes], np.int64), np.stack([g[1] for g in fixes]),
+                         np.stack([g[2] for g in fixes]))

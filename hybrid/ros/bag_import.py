@@ -9,20 +9,18 @@ import shutil
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
 from hybrid.data.calib import read_calibration
 from hybrid.data.camera import write_camera_png
 from hybrid.data.fileio import write_text_atomic
-from hybrid.data.gnss import GnssFixes, write_gnss_csv
-from hybrid.data.imu import ImuData, ImuFrame, write_imu_csv
+from hybrid.data.gnss import write_gnss_csv
+from hybrid.data.imu import write_imu_csv
 from hybrid.data.radar import encode_radar_png
 from hybrid.data.sequence import METADATA_FILE
 from hybrid.errors import DataError
 from hybrid.outdir import path_below, safe_name
 from hybrid.ros import messages as m
-from hybrid.ros.bag_files import (GNSS_FILE, IMU_BODY_FILE, IMU_RAW_FILE, BagReader, carried_files,
-                                  carried_metadata, check_topics, imu_frame, radar_or_skip)
+from hybrid.ros.bag_files import (GNSS_FILE, IMU_BODY_FILE, IMU_RAW_FILE, BagReader, BagTables,
+                                  carried_files, carried_metadata, check_topics, radar_or_skip)
 from hybrid.ros.config import RosConfig
 
 
@@ -84,8 +82,7 @@ def _write_folder(reader: BagReader, root: Path, ros: RosConfig, files: dict[str
     elif not any(rel.startswith("calib/") for rel in files):
         raise DataError(f"{reader.path}: the bag carries no calibration ({ros.files_topic}); "
                         f"pass --calib DIR (a Boreas calib/ folder)")
-    imu: dict[str, list] = {}
-    gnss: list[tuple[int, np.ndarray, np.ndarray]] = []
+    tables = BagTables(reader.path, ros)
     n_radar = 0
     topics = {ros.radar_topic, ros.camera_topic, ros.imu_topic, ros.gnss_topic}
     for topic, msgtype, msg in reader.messages(topics):
@@ -97,23 +94,13 @@ def _write_folder(reader: BagReader, root: Path, ros: RosConfig, files: dict[str
             n_radar += 1
         elif topic == ros.camera_topic:
             write_camera_png(root / "camera" / f"{m.stamp_us(msg)}.png", m.rgb_from_message(msg, msgtype))
-        elif topic == ros.imu_topic:
-            imu.setdefault(imu_frame(reader.path, msg, ros), []).append(m.imu_from_message(msg))
         else:
-            fix = m.navsatfix_to_utm(msg, ros.utm_zone, ros.utm_north)
-            if fix is not None:
-                gnss.append(fix)
+            tables.add(topic, msg)
     if n_radar == 0:
         raise DataError(f"{reader.path}: no messages on the radar topic {ros.radar_topic}")
-    for frame, rows in imu.items():
-        rel = IMU_RAW_FILE if frame == ros.imu_frame_id else IMU_BODY_FILE
-        rows.sort(key=lambda r: r[0])
-        data = ImuData(np.array([r[0] for r in rows], np.int64), np.stack([r[1] for r in rows]),
-                       np.stack([r[2] for r in rows]),
-                       ImuFrame.IMU if frame == ros.imu_frame_id else ImuFrame.APPLANIX, True)
-        write_imu_csv(root / rel, data)
-    if gnss:
-        gnss.sort(key=lambda g: g[0])
-        write_gnss_csv(root / GNSS_FILE, GnssFixes(np.array([g[0] for g in gnss], np.int64),
-                                                   np.stack([g[1] for g in gnss]),
-                                                   np.stack([g[2] for g in gnss])))
+    for frame in tables.imu:
+        write_imu_csv(root / (IMU_RAW_FILE if frame == ros.imu_frame_id else IMU_BODY_FILE),
+                      tables.imu_data(frame))
+    fixes = tables.gnss()
+    if fixes is not None:
+        write_gnss_csv(root / GNSS_FILE, fixes)

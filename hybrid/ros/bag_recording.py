@@ -15,25 +15,24 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
 from hybrid.data.calib import Calibration, read_calibration
-from hybrid.data.config import DataConfig, ImuFile
+from hybrid.data.config import DataConfig
 from hybrid.data.fileio import CarriedPath
 from hybrid.data.gnss import GnssFixes
 from hybrid.data.imu import ImuData, ImuFrame, to_body
-from hybrid.data.plausibility import check_imu_plausible, check_scan_not_blank
-from hybrid.data.poses import PoseTable, read_pose_csv
+from hybrid.data.plausibility import check_scan_not_blank
+from hybrid.data.poses import PoseTable
 from hybrid.data.radar import RadarScan
-from hybrid.constants import US_PER_S
-from hybrid.data.sequence import METADATA_FILE, POSE_FILES, radar_range_res_m, sequence_weather
+from hybrid.data.sequence import METADATA_FILE, BoreasFiles, radar_range_res_m
 from hybrid.errors import DataError, SyncError
 from hybrid.messages import CameraMessage, GnssMessage, ImuMessage, RadarMessage
 from hybrid.outdir import safe_name
 from hybrid.ros import messages as m
-from hybrid.ros.bag_files import (BagReader, carried_files, carried_metadata, check_topics, imu_frame,
+from hybrid.ros.bag_files import (BagReader, BagTables, carried_files, carried_metadata, check_topics,
                                   radar_or_skip)
 from hybrid.ros.config import RosConfig
 
@@ -50,26 +49,12 @@ def _bag_calibration(bag: Path, carried: CarriedPath, calib_dir: str | Path | No
     return read_calibration(carried / "calib")
 
 
-def imu_body(rows_by_frame: dict[str, list], ros: RosConfig, data: DataConfig, calib: Calibration,
-             where: str) -> ImuData:
-    """The IMU messages ``(t_us, omega, acc)`` of each frame id as body-frame samples, checked as
-    a folder's IMU file is (:func:`hybrid.data.plausibility.check_imu_plausible`). Messages in
-    both frames: ``data.imu_file`` picks which."""
-    raw = ros.imu_frame_id in rows_by_frame and (data.imu_file is ImuFile.IMU_RAW
-                                                 or ros.body_frame_id not in rows_by_frame)
-    rows = sorted(rows_by_frame[ros.imu_frame_id if raw else ros.body_frame_id], key=lambda r: r[0])
-    samples = ImuData(np.array([r[0] for r in rows], np.int64), np.stack([r[1] for r in rows]),
-                      np.stack([r[2] for r in rows]), ImuFrame.IMU if raw else ImuFrame.APPLANIX, True)
-    body = to_body(samples, calib)
-    check_imu_plausible(body, where)  # units, frame, gravity: refused in one line
-    return body
-
-
 class _Cursor:
-    """Messages of one topic read forward from the bag; index ``k`` is the ``k``-th message kept
-    by ``keep`` (restarted from the beginning when an earlier one is asked for)."""
+    """The messages of one topic read forward from the bag; ``get(k)`` decodes the ``k``-th
+    (restarted from the beginning when an earlier one is asked for). A message that does not
+    decode raises from ``get`` and leaves the cursor where it is."""
 
-    def __init__(self, bag: Path, topic: str, decode) -> None:
+    def __init__(self, bag: Path, topic: str, decode: Callable[[str, Any], Any]) -> None:
         self.bag, self.topic, self.decode = bag, topic, decode
         self.reader: BagReader | None = None
         self.it: Iterator | None = None
@@ -79,13 +64,12 @@ class _Cursor:
         if self.it is None or k < self.next:
             self.close()
             self.reader = BagReader(self.bag)
-            self.it = (d for d in (self.decode(t, mt, msg)
-                                   for t, mt, msg in self.reader.messages({self.topic})) if d is not None)
+            self.it = self.reader.messages({self.topic})
             self.next = 0
-        for item in self.it:
+        for _, msgtype, msg in self.it:
             self.next += 1
             if self.next - 1 == k:
-                return item
+                return self.decode(msgtype, msg)
         self.close()
         raise DataError(f"{self.bag}: message {k} of {self.topic} is gone (the bag changed while read)")
 
@@ -95,8 +79,10 @@ class _Cursor:
         self.reader, self.it = None, None
 
 
-class BagRecording:
-    """A bag as a recording (see the module docstring).
+class BagRecording(BoreasFiles):
+    """A bag as a recording (see the module docstring): the reader interface of
+    :class:`hybrid.data.sequence.BoreasSequence`, its metadata, weather, bin size and ground truth
+    read from the carried files (:class:`hybrid.data.sequence.BoreasFiles`).
 
     Args:
         bag: ROS 1 ``.bag`` or ROS 2 bag (folder or its ``.db3`` / ``.mcap``).
@@ -107,34 +93,35 @@ class BagRecording:
     Attributes:
         path: the bag; root: its carried files (:class:`hybrid.data.fileio.CarriedPath`), read by
             the pose, calibration and ground-truth readers as a folder would be;
-        radar_stamps_us, camera_stamps_us: stamps of the usable scans and of the images.
+        radar_stamps_us, camera_stamps_us: the messages' header stamps. A scan that does not
+            decode, or is blank, is refused when loaded (``load_radar``), and the replay drops it
+            as it drops an unreadable scan file.
 
     Raises:
-        DataError: unreadable bag, a topic of the wrong type, no radar messages, IMU in an unknown
-            frame, no calibration; SyncError: stamps out of order on a topic.
+        DataError: unreadable bag, a topic of the wrong type, no radar or IMU messages, IMU in an
+            unknown frame, no calibration; SyncError: stamps out of order on a topic.
     """
+
+    radar_bins = None  # a message's rows say how many bins it has
 
     def __init__(self, bag: str | Path, ros: RosConfig | None = None, data: DataConfig | None = None,
                  calib_dir: str | Path | None = None) -> None:
         self.ros = RosConfig() if ros is None else ros
         self.cfg = DataConfig() if data is None else data
+        self._poses: dict[str, PoseTable] = {}
         reader = BagReader(bag)
         self.path = reader.path
         try:
             self.types = check_topics(reader, self.ros)
-            files = carried_files(reader, self.ros)
-            self.metadata = carried_metadata(self.path, files)
+            self.root = CarriedPath(self.path, carried_files(reader, self.ros))
             self.name = safe_name(str(self.metadata.get("name") or self.path.stem), self.path.stem,
                                   f"{self.path} ({METADATA_FILE})")
-            self.root = CarriedPath(self.path, files)
-            self.range_res_m = radar_range_res_m(self.name, self.metadata, self.cfg.radar_range_res_m)
             self.calib = _bag_calibration(self.path, self.root, calib_dir)
             self._read_tables(reader)
         finally:
             reader.close()
-        self._radar = _Cursor(self.path, self.ros.radar_topic, self._usable_radar)
+        self._radar = _Cursor(self.path, self.ros.radar_topic, self._decode_radar)
         self._camera = _Cursor(self.path, self.ros.camera_topic, self._decode_camera)
-        self._poses: dict[str, PoseTable] = {}
 
     def __repr__(self) -> str:
         return (f"BagRecording({str(self.path)!r}, radar={len(self.radar_stamps_us)}, "
@@ -143,42 +130,28 @@ class BagRecording:
     def __len__(self) -> int:
         return int(len(self.radar_stamps_us))
 
-    # --- one pass over the bag: IMU, GNSS, stamps ------------------------------------------------
-
     def _read_tables(self, reader: BagReader) -> None:
+        """One pass over the bag: the IMU and GNSS tables, the scans' and images' stamps."""
         ros = self.ros
-        imu: dict[str, list] = {}
-        gnss: list[tuple[int, np.ndarray, np.ndarray]] = []
+        tables = BagTables(self.path, ros)
         radar, camera = [], []
-        self._lost: set[int] = set()  # stamps of the radar messages that do not decode (warned once)
-        for topic, msgtype, msg in reader.messages({ros.radar_topic, ros.camera_topic, ros.imu_topic,
-                                                    ros.gnss_topic}):
+        for topic, _, msg in reader.messages({ros.radar_topic, ros.camera_topic, ros.imu_topic,
+                                              ros.gnss_topic}):
             if topic == ros.radar_topic:
-                if self._decode_radar(topic, msgtype, msg) is not None:
-                    radar.append(m.stamp_us(msg))
-                else:
-                    self._lost.add(m.stamp_us(msg))
+                radar.append(m.stamp_us(msg))
             elif topic == ros.camera_topic:
                 camera.append(m.stamp_us(msg))
-            elif topic == ros.imu_topic:
-                imu.setdefault(imu_frame(self.path, msg, ros), []).append(m.imu_from_message(msg))
             else:
-                fix = m.navsatfix_to_utm(msg, ros.utm_zone, ros.utm_north)
-                if fix is not None:
-                    gnss.append(fix)
+                tables.add(topic, msg)
         if not radar:
-            raise DataError(f"{self.path}: no usable messages on the radar topic {ros.radar_topic}")
-        if not imu:
+            raise DataError(f"{self.path}: no messages on the radar topic {ros.radar_topic}")
+        if not tables.imu:
             raise DataError(f"{self.path}: no messages on the IMU topic {ros.imu_topic}")
         self.radar_stamps_us = self._increasing(radar, ros.radar_topic)
         self.camera_stamps_us = self._increasing(camera, ros.camera_topic)
         self.imu_path = f"{self.path} ({ros.imu_topic})"
-        self._imu_body = imu_body(imu, ros, self.cfg, self.calib, self.imu_path)
-        self._gnss = None
-        if gnss:
-            gnss.sort(key=lambda g: g[0])
-            self._gnss = GnssFixes(np.array([g[0] for g in gnss], np.int64), np.stack([g[1] for g in gnss]),
-                                   np.stack([g[2] for g in gnss]))
+        self._imu_body = tables.imu_body(self.cfg, self.calib, self.imu_path)
+        self._gnss = tables.gnss()
 
     def _increasing(self, stamps: list[int], topic: str) -> np.ndarray:
         t = np.asarray(stamps, np.int64)
@@ -189,32 +162,19 @@ class BagRecording:
                             f"the one before ({int(t[i])} µs)")
         return t
 
-    def _decode_radar(self, topic: str, msgtype: str, msg: Any) -> RadarScan | None:
-        scan = radar_or_skip(self.path, msg, self.range_res_m)
-        if scan is None:
-            return None
+    def _decode_radar(self, msgtype: str, msg: Any) -> RadarScan:
+        where = f"{self.path}: radar message at {m.stamp_us(msg)} µs"
         try:
-            check_scan_not_blank(scan, f"{self.path} (radar {scan.t_us} µs)")
-        except DataError as err:  # a blank scan is a lost scan, as in a folder
-            log.warning("%s", err)
-            return None
+            scan = m.radar_from_message(msg, self.range_res_m)
+        except DataError as err:
+            raise DataError(f"{where}: {err}") from err
+        check_scan_not_blank(scan, where)
         return scan
 
-    def _usable_radar(self, topic: str, msgtype: str, msg: Any) -> RadarScan | None:
-        if m.stamp_us(msg) in self._lost:
-            return None
-        return self._decode_radar(topic, msgtype, msg)
-
-    def _decode_camera(self, topic: str, msgtype: str, msg: Any) -> np.ndarray:
+    def _decode_camera(self, msgtype: str, msg: Any) -> np.ndarray:
         return m.rgb_from_message(msg, msgtype, self.cfg.camera_height, self.cfg.camera_width)
 
     # --- the reader interface ---------------------------------------------------------------------
-
-    @property
-    def weather(self) -> str:
-        return sequence_weather(self.name, self.metadata)
-
-    radar_bins = None  # a message's rows say how many bins it has
 
     @property
     def gnss_path(self) -> str:
@@ -226,34 +186,11 @@ class BagRecording:
     def gnss(self) -> GnssFixes | None:
         return self._gnss
 
-    def pose_path(self, sensor: str) -> CarriedPath:
-        if sensor not in POSE_FILES:
-            raise DataError(f"{self.name}: unknown pose sensor {sensor!r}, expected one of "
-                            f"{sorted(POSE_FILES)}")
-        return self.root / "applanix" / POSE_FILES[sensor]
-
-    def has_poses(self, sensor: str) -> bool:
-        return self.pose_path(sensor).is_file()
-
-    def poses(self, sensor: str = "radar") -> PoseTable:
-        if sensor not in self._poses:
-            path = self.pose_path(sensor)
-            if not path.is_file():
-                raise DataError(f"{path}: ground-truth pose file not found")
-            self._poses[sensor] = read_pose_csv(path)
-        return self._poses[sensor]
-
     def validate(self) -> None:
         """The checks of ``BoreasSequence.validate`` on what the bag holds (the IMU, the stamps,
         the calibration and ``metadata.yaml`` were read by the constructor)."""
-        imu = self._imu_body
-        late_us = int(self.radar_stamps_us[-1]) - int(imu.t_us[-1])
-        if late_us > self.cfg.max_gap_radar_s * US_PER_S:
-            raise SyncError(f"{self.imu_path}: IMU ends at {int(imu.t_us[-1])} µs, {late_us / US_PER_S:.3g} s "
-                            "before the last radar scan; the recording is cut short")
-        for sensor in POSE_FILES:
-            if self.has_poses(sensor):
-                self.poses(sensor)
+        _ = self.range_res_m
+        self.check_tables("")
 
     def radar_path(self, i: int) -> Path:
         return self.path
@@ -262,7 +199,11 @@ class BagRecording:
         return self.path
 
     def load_radar(self, i: int) -> RadarScan:
-        """Usable scan ``i`` (in stamp order), read from the bag."""
+        """Scan ``i`` (in stamp order), read from the bag.
+
+        Raises:
+            DataError: it does not decode, or is blank (the engine skips it as a lost scan).
+        """
         return self._radar.get(i)
 
     def load_camera(self, i: int) -> np.ndarray:
@@ -314,13 +255,13 @@ class BagSource:
         flipped, a saturated gyro) are refused before anything streams, as for a folder."""
         reader = BagReader(self.path)
         try:
-            rows: dict[str, list] = {}
-            for _, _, msg in reader.messages({self.ros.imu_topic}):
-                rows.setdefault(imu_frame(self.path, msg, self.ros), []).append(m.imu_from_message(msg))
+            tables = BagTables(self.path, self.ros)
+            for topic, _, msg in reader.messages({self.ros.imu_topic}):
+                tables.add(topic, msg)
         finally:
             reader.close()
-        if rows:
-            imu_body(rows, self.ros, self.data, self.calibration, f"{self.path} ({self.ros.imu_topic})")
+        if tables.imu:
+            tables.imu_body(self.data, self.calibration, f"{self.path} ({self.ros.imu_topic})")
 
     def __iter__(self) -> Iterator[ImuMessage | RadarMessage | CameraMessage | GnssMessage]:
         ros = self.ros
