@@ -160,19 +160,29 @@ def decode_radar_png(source: str | Path | bytes | np.ndarray, range_res_m: float
         row = int(np.argmax(bad_flag))
         raise DataError(f"{where}: azimuth row {row} has valid flag {int(flags[row])}, "
                         f"expected {RADAR_VALID_FLAG} (valid) or 0")
+    check_encoder_counts(where, encoder)
+    check_azimuth_stamps(where, azimuth_t_us, "µs")
+    return RadarScan(int(azimuth_t_us[scan_stamp_index(num_az)]), azimuth_t_us, encoder,
+                     flags == RADAR_VALID_FLAG, np.ascontiguousarray(img[:, RADAR_META_COLS:]),
+                     float(range_res_m))
+
+
+def check_encoder_counts(where: str | Path, encoder: np.ndarray) -> None:
+    """Every azimuth row's encoder count below one turn (DataError naming the row)."""
     if np.any(encoder >= RADAR_ENCODER_SIZE):
         row = int(np.argmax(encoder >= RADAR_ENCODER_SIZE))
         raise DataError(f"{where}: azimuth row {row} has encoder count {int(encoder[row])}, "
                         f"expected < {RADAR_ENCODER_SIZE}")
-    steps = np.diff(azimuth_t_us)
+
+
+def check_azimuth_stamps(where: str | Path, stamps: np.ndarray, unit: str) -> None:
+    """Azimuth stamps strictly increasing (SyncError naming the row and both stamps in ``unit``)."""
+    steps = np.diff(stamps)
     if np.any(steps <= 0):
         row = int(np.argmax(steps <= 0)) + 1
-        raise SyncError(f"{where}: azimuth row {row} stamp {int(azimuth_t_us[row])} µs is not after "
-                        f"row {row - 1} ({int(azimuth_t_us[row - 1])} µs); expected strictly "
+        raise SyncError(f"{where}: azimuth row {row} stamp {int(stamps[row])} {unit} is not after "
+                        f"row {row - 1} ({int(stamps[row - 1])} {unit}); expected strictly "
                         f"increasing azimuth stamps")
-    return RadarScan(int(azimuth_t_us[scan_stamp_index(num_az)]), azimuth_t_us, encoder,
-                     flags == RADAR_VALID_FLAG, np.ascontiguousarray(img[:, RADAR_META_COLS:]),
-                     float(range_res_m))
 
 
 def radar_scan_pixels(scan: RadarScan) -> np.ndarray:

@@ -30,46 +30,48 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+# One look per trajectory name in every top-down figure.
+TRAJECTORY_STYLES = {"ground truth": dict(color="k", lw=2.0), "open loop": dict(color="tab:red", lw=1.2),
+                     "smoothed": dict(color="tab:blue", lw=1.2),
+                     "smoothed + GNSS": dict(color="tab:green", lw=1.2)}
+
+
+def _finish_top_down(fig, ax, path: Path, xlabel: str, ylabel: str, title: str) -> Path:
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title(title)
+    return _save(fig, path)
+
+
 def plot_trajectories(path: Path, trajectories: Mapping[str, Trajectory],
                       gnss_xy: np.ndarray | None = None, title: str = "") -> Path:
     """Top-down (east/north) view of the trajectories, relative to the first ground-truth pose."""
     fig, ax = plt.subplots(figsize=(7, 7))
     origin = next(iter(trajectories.values())).positions[0, :2]
-    styles = {"ground truth": dict(color="k", lw=2.0), "open loop": dict(color="tab:red", lw=1.2),
-              "smoothed": dict(color="tab:blue", lw=1.2),
-              "smoothed + GNSS": dict(color="tab:green", lw=1.2)}
     for name, traj in trajectories.items():
         xy = traj.positions[:, :2] - origin
-        ax.plot(xy[:, 0], xy[:, 1], label=name, **styles.get(name, {}))
+        ax.plot(xy[:, 0], xy[:, 1], label=name, **TRAJECTORY_STYLES.get(name, {}))
     if gnss_xy is not None and len(gnss_xy):
         g = gnss_xy - origin
         ax.scatter(g[:, 0], g[:, 1], s=6, c="tab:green", alpha=0.4, label="GNSS fixes")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("east [m]")
-    ax.set_ylabel("north [m]")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    ax.set_title(title or "trajectories (top-down)")
-    return _save(fig, path)
+    return _finish_top_down(fig, ax, path, "east [m]", "north [m]", title or "trajectories (top-down)")
 
 
 def plot_radar_frame_trajectories(path: Path, trajectories: Mapping[str, Trajectory],
                                   title: str = "") -> Path:
     """Top-down view of radar-frame trajectories (world = the first scan's radar frame: x
-    forward, y right, z down): ahead drawn up and right drawn right, as seen from above."""
+    forward, y right, z down): ahead drawn up and right drawn right, as seen from above; the
+    smoothed line dashed (without an IMU it lies on the open loop)."""
     fig, ax = plt.subplots(figsize=(7, 7))
-    styles = {"ground truth": dict(color="k", lw=2.0), "open loop": dict(color="tab:red", lw=1.2),
-              "smoothed": dict(color="tab:blue", lw=1.2, ls="--")}
     for name, traj in trajectories.items():
         xy = traj.positions[:, :2]
-        ax.plot(xy[:, 1], xy[:, 0], marker=".", ms=4, label=name, **styles.get(name, {}))
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("right of the first scan [m]")
-    ax.set_ylabel("ahead of the first scan [m]")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    ax.set_title(title or "trajectories (top-down, radar frame)")
-    return _save(fig, path)
+        style = dict(TRAJECTORY_STYLES.get(name, {}), **({"ls": "--"} if name == "smoothed" else {}))
+        ax.plot(xy[:, 1], xy[:, 0], marker=".", ms=4, label=name, **style)
+    return _finish_top_down(fig, ax, path, "right of the first scan [m]", "ahead of the first scan [m]",
+                            title or "trajectories (top-down, radar frame)")
 
 
 def plot_segment_errors(path: Path, metrics: Mapping[str, Mapping]) -> Path:

@@ -21,9 +21,9 @@ from typing import Callable
 
 import numpy as np
 
-from hybrid.constants import MAX_STAMP_US, RADAR_ENCODER_SIZE, RADAR_META_COLS, RADAR_VALID_FLAG
+from hybrid.constants import MAX_STAMP_US, RADAR_META_COLS, RADAR_VALID_FLAG
 from hybrid.data.fileio import decode_png
-from hybrid.data.radar import RadarScan, scan_stamp_index
+from hybrid.data.radar import RadarScan, check_azimuth_stamps, check_encoder_counts, scan_stamp_index
 from hybrid.errors import DataError, SyncError
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -163,18 +163,10 @@ def decode_header_rows(path: Path, expected_bins: int, stamp_unit: str) -> Heade
         raise DataError(f"{path}: header stamp {int(raw[0])} is not in {stamp_unit} "
                         f"(looks like {unit or 'neither µs nor ns'})")
     encoder = meta[:, 8:10].copy().view("<u2").reshape(-1).astype(np.uint16)
-    if np.any(encoder >= RADAR_ENCODER_SIZE):
-        row = int(np.argmax(encoder >= RADAR_ENCODER_SIZE))
-        raise DataError(f"{path}: azimuth row {row} has encoder count {int(encoder[row])}, "
-                        f"expected < {RADAR_ENCODER_SIZE}")
+    check_encoder_counts(path, encoder)
     t_us = raw // NS_PER_US if unit == "ns" else raw
     for stamps, what in ((raw, unit), (t_us, "us")):
-        steps = np.diff(stamps)
-        if np.any(steps <= 0):
-            row = int(np.argmax(steps <= 0)) + 1
-            raise SyncError(f"{path}: azimuth row {row} stamp {int(stamps[row])} {what} is not "
-                            f"after row {row - 1} ({int(stamps[row - 1])} {what}); expected "
-                            f"strictly increasing azimuth stamps")
+        check_azimuth_stamps(path, stamps, what)
     return HeaderRows(t_us, encoder, meta[:, 10].copy(), np.ascontiguousarray(img[:, RADAR_META_COLS:]))
 
 
