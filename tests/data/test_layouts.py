@@ -2,7 +2,6 @@
 (skipped where absent) with their numbers, and small synthetic folders for each malformed case."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import cv2
@@ -17,19 +16,10 @@ from hybrid.data.layouts.oxford import ground_truth_pose, read_radar_odometry
 from hybrid.data.radar import RadarScan, polar_to_cartesian
 from hybrid.errors import DataError, SyncError
 from hybrid.inspect import format_radar_folder, inspect_radar_folder
+from real_radar import real
 
-REAL = Path(os.environ.get("RACI_REAL_RADAR",
-                           Path(__file__).resolve().parents[2] / ".." / "shared" / "real-radar"))
 TWO_PI = 2.0 * np.pi
 T0_US = 1_600_000_000_000_000  # 2020-09-13, before Boreas's bin change
-
-
-def real(name: str) -> Path:
-    path = REAL / name
-    if not path.is_dir():
-        pytest.skip(f"real radar piece {path} is absent (set RACI_REAL_RADAR to the folder holding "
-                    f"oxford-robotcar-tiny/, boreas-rt-frame/, mulran-frames/, radiate-tiny-foggy/)")
-    return path
 
 
 def check_scans(rec, expect_bins: int) -> None:

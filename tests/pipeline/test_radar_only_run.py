@@ -10,22 +10,13 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from hybrid.cli import main
 from hybrid.trajectory import read_kitti, read_tum
+from real_radar import real
 
 ROOT = Path(__file__).resolve().parents[2]
-REAL = Path(os.environ.get("RACI_REAL_RADAR", ROOT / ".." / "shared" / "real-radar"))
 TRAJ_FILES = [f"trajectories/{n}_radar.{ext}" for n in ("open_loop", "smoothed") for ext in ("tum", "txt")]
-
-
-def real(name: str) -> Path:
-    path = REAL / name
-    if not path.is_dir():
-        pytest.skip(f"real radar piece {path} is absent (set RACI_REAL_RADAR to the folder holding "
-                    f"oxford-robotcar-tiny/, mulran-frames/, radiate-tiny-foggy/)")
-    return path
 
 
 def cli(*argv: str, timeout: float = 240) -> subprocess.CompletedProcess:
