@@ -89,3 +89,12 @@ def add_initial_pose_arg(p: argparse.ArgumentParser) -> None:
                         "'gnss' (first GNSS fix, heading along the track), or 12 numbers "
                         "'r11,r12,r13,x,r21,...,z' (rows 1-3 of T_world_applanix, as a Boreas "
                         "odometry line without its stamp)")
+
+
+# The real-radar layouts by name (hybrid.data.layouts.LAYOUTS, not imported here: the parser
+# stays light; tests/data/test_layouts.py holds the two equal).
+LAYOUT_CHOICES = ("boreas", "oxford", "mulran", "radiate")
+
+
+def add_layout_arg(p: argparse.ArgumentParser, help_text: str) -> None:
+    p.add_argument("--layout", choices=LAYOUT_CHOICES, default=None, help=help_text)

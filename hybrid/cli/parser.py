@@ -6,8 +6,8 @@ from pathlib import Path
 
 from hybrid import __version__
 from hybrid.cli import commands
-from hybrid.cli.args import (CliParser, add_config_args, add_initial_pose_arg, device, non_negative_int,
-                             positive_int, strength)
+from hybrid.cli.args import (CliParser, add_config_args, add_initial_pose_arg, add_layout_arg, device,
+                             non_negative_int, positive_int, strength)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -42,8 +42,7 @@ def _add_inspect(sub) -> None:
                                    "scan count, rate, duration.")
     p.add_argument("sequence", type=Path, help="sequence folder (boreas-YYYY-MM-DD-HH-MM) or "
                                                "radar recording folder")
-    p.add_argument("--layout", choices=("boreas", "oxford", "mulran", "radiate"), default=None,
-                   help="read DIR as this radar layout (only where detection cannot decide)")
+    add_layout_arg(p, "read DIR as this radar layout (only where detection cannot decide)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     add_config_args(p)
     p.set_defaults(func=commands.cmd_inspect)
@@ -140,9 +139,8 @@ def _add_run_sequence(sub) -> None:
                         "sequence)")
     p.add_argument("--calib", type=Path, default=None,
                    help="Boreas calib/ folder for a bag that carries no calibration")
-    p.add_argument("--layout", choices=("boreas", "oxford", "mulran", "radiate"), default=None,
-                   help="read SEQUENCE as this real-radar layout (radar-only run; detected for a "
-                        "folder that is neither a Boreas sequence nor a bag)")
+    add_layout_arg(p, "read SEQUENCE as this real-radar layout (radar-only run; detected for a "
+                      "folder that is neither a Boreas sequence nor a bag)")
     p.add_argument("--odometry-bag", type=Path, default=None, metavar="BAG",
                    help="also write the smoothed poses as nav_msgs/Odometry (covariance in ROS "
                         "order x y z rx ry rz) to BAG (.bag: ROS 1, else a ROS 2 folder)")

@@ -336,3 +336,10 @@ def test_a_recording_is_a_message_source_of_its_scans(tmp_path):
     np.testing.assert_array_equal(msgs[3].scan.power, rec.load(3).power)
     with pytest.raises(DataError):
         LayoutSource(tmp_path)  # matches no layout: the layouts' one line
+
+
+def test_the_command_line_offers_every_layout():
+    from hybrid.cli.args import LAYOUT_CHOICES
+    from hybrid.data.layouts import LAYOUTS
+
+    assert LAYOUT_CHOICES == tuple(LAYOUTS)
