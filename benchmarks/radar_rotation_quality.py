@@ -97,30 +97,55 @@ def _ry(a: torch.Tensor, b: torch.Tensor, ref: float, res_m: float, max_range_m:
     return fit.yaw.item(), fit.sigma.item()
 
 
+@dataclass
+class FramePair:
+    """One estimation frame of a simulated drive: its two polar scans, their cartesian images at
+    the reader's settings, ``dt`` [s], the ground-truth ``target`` ``[t, rpy]`` and the window
+    batch the gyro's yaw comes from."""
+
+    t1_us: int
+    scans: tuple[RadarScan, RadarScan]
+    images: tuple[torch.Tensor, torch.Tensor]
+    dt_s: float
+    target: np.ndarray
+    batch: dict
+
+    def gyro_yaw(self) -> float:
+        """The integrated gyro's yaw of the frame [rad] (radar frame)."""
+        b = self.batch
+        return gyro_rotation_prior(b["imu"], frame_dt_from_stamps(b["t_us"]), b["R_pose_body"])[0, 0, 2].item()
+
+
+def frame_pairs(sequence: Path, data_cfg, frames: int | None = None):
+    """The frames of ``sequence`` with two usable scans and ground truth: every frame, or about
+    ``frames`` of them evenly spaced."""
+    ds = FrameWindowDataset([sequence], data_cfg, window=1, stride=1)
+    starts = window_starts(ds.frames[0], 1, 1)  # item i is frame starts[i] of the one drive
+    for i in range(0, len(ds), 1 if frames is None else max(1, len(ds) // frames)):
+        b = collate([ds[i]])
+        if not bool(b["radar_valid"].all()) or not torch.isfinite(b["target"]).all():
+            continue
+        fr, seq = ds.frames[0][starts[i]], ds.sequences[0]
+        scans = tuple(decode_radar_png(p, seq.range_res_m, seq.radar_bins) for p in (fr.radar_path0, fr.radar_path1))
+        yield FramePair(fr.t1_us, scans, (b["radar"][0, 0, 0], b["radar"][0, 1, 0]),
+                        float(b["t_us"][0, 1] - b["t_us"][0, 0]) * 1e-6, b["target"][0, 0].double().numpy(), b)
+
+
 def measure_drive(sequence: Path, data_cfg, frames: int, px: int, res_m: float) -> DriveResult:
     cfg = dataclasses.replace(data_cfg, radar_cart_px=px, radar_cart_res_m=res_m)
-    ds = FrameWindowDataset([sequence], cfg, window=1, stride=1)
     max_range_m = 0.5 * px * res_m
     names = ["gyro", "FM 1 pass, raw", "radar_yaw, raw", "radar_yaw, deskewed",
              "radar_yaw, deskewed, drawn turned", "radar_yaw, deskewed, from 0",
              "radar_yaw, deskewed, true motion"]
     series = {n: Series() for n in names}
     true_yaw, step = [], []
-    starts = window_starts(ds.frames[0], 1, 1)  # item i is frame starts[i] of the one drive
-    for i in range(0, len(ds), max(1, len(ds) // frames)):
-        b = collate([ds[i]])
-        if not bool(b["radar_valid"].all()) or not torch.isfinite(b["target"]).all():
-            continue
-        fr, seq = ds.frames[0][starts[i]], ds.sequences[0]
-        p0 = decode_radar_png(fr.radar_path0, seq.range_res_m, seq.radar_bins)
-        p1 = decode_radar_png(fr.radar_path1, seq.range_res_m, seq.radar_bins)
-        a, b1 = b["radar"][0, 0, 0], b["radar"][0, 1, 0]
-        dt_s = float(b["t_us"][0, 1] - b["t_us"][0, 0]) * 1e-6
-        target = b["target"][0, 0].double().numpy()
+    for pair in frame_pairs(sequence, cfg, frames):
+        p0, p1 = pair.scans
+        a, b1 = pair.images
+        dt_s, target = pair.dt_s, pair.target
         true_yaw.append(float(target[5]))
         step.append(float(np.hypot(target[0], target[1])))
-        yg = _timed(series["gyro"], lambda: gyro_rotation_prior(
-            b["imu"], frame_dt_from_stamps(b["t_us"]), b["R_pose_body"])[0, 0, 2].item())
+        yg = _timed(series["gyro"], pair.gyro_yaw)
         _timed(series["FM 1 pass, raw"], lambda: spectral_rotation(
             a, b1, torch.tensor(yg), res_m, MIN_RANGE_M, max_range_m).yaw.item())
         _timed(series["radar_yaw, raw"], lambda: _ry(a, b1, yg, res_m, max_range_m))

@@ -32,16 +32,15 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hybrid.data.dataset import FrameWindowDataset, collate, window_starts  # noqa: E402
-from hybrid.data.radar import decode_radar_png, polar_to_cartesian_deskewed  # noqa: E402
+from hybrid.data.radar import polar_to_cartesian_deskewed  # noqa: E402
 from hybrid.data.sequence import BoreasSequence, find_sequences  # noqa: E402
 from hybrid.evaluation import smooth  # noqa: E402
 from hybrid.metrics import evaluate_trajectory  # noqa: E402
 from hybrid.pipeline.evaluated_model import EvaluatedModel  # noqa: E402
 from hybrid.pipeline.run_sequence import DEFAULT_CHECKPOINT  # noqa: E402
-from network.prior import frame_dt_from_stamps, gyro_rotation_prior  # noqa: E402
 from network.radar_correlation import MIN_RANGE_M, correlation_translation  # noqa: E402
 from network.radar_rotation import radar_yaw  # noqa: E402
+from radar_rotation_quality import frame_pairs  # noqa: E402  (benchmarks/, the frames of a drive)
 
 TILT_SIGMA_RAD = 0.05
 
@@ -54,26 +53,18 @@ def frame_radar_yaws(seq_path: Path, data_cfg, max_shift_m: float, cache: Path |
         return {int(t): (y, s, g) for t, y, s, g in zip(z["t1_us"], z["yaw"], z["sigma"], z["true"])}
     px, res = data_cfg.radar_cart_px, data_cfg.radar_cart_res_m
     max_range_m = 0.5 * px * res
-    ds = FrameWindowDataset([seq_path], data_cfg, window=1, stride=1)
-    starts = window_starts(ds.frames[0], 1, 1)
     rows = []
-    for i in range(len(ds)):
-        b = collate([ds[i]])
-        if not bool(b["radar_valid"].all()):
-            continue
-        fr, seq = ds.frames[0][starts[i]], ds.sequences[0]
-        scans = [decode_radar_png(p, seq.range_res_m, seq.radar_bins) for p in (fr.radar_path0, fr.radar_path1)]
-        dt_s = float(b["t_us"][0, 1] - b["t_us"][0, 0]) * 1e-6
-        gyro = gyro_rotation_prior(b["imu"], frame_dt_from_stamps(b["t_us"]), b["R_pose_body"])[0, 0, 2]
-        t = correlation_translation(b["radar"][0, 0, 0], b["radar"][0, 1, 0], gyro, res, MIN_RANGE_M,
-                                    max_range_m, max_shift_m).translation.double().numpy()
-        v, w = (t[0] / dt_s, t[1] / dt_s), float(gyro) / dt_s
-        scan_k = torch.from_numpy(polar_to_cartesian_deskewed(scans[0], px, res, v, w))
+    for pair in frame_pairs(seq_path, data_cfg):
+        gyro = torch.tensor(pair.gyro_yaw())
+        t = correlation_translation(*pair.images, gyro, res, MIN_RANGE_M, max_range_m,
+                                    max_shift_m).translation.double().numpy()
+        v, w = (t[0] / pair.dt_s, t[1] / pair.dt_s), float(gyro) / pair.dt_s
+        scan_k = torch.from_numpy(polar_to_cartesian_deskewed(pair.scans[0], px, res, v, w))
 
-        def draw(yaw: float, scan=scans[1], v=v, w=w) -> torch.Tensor:
+        def draw(yaw: float, scan=pair.scans[1], v=v, w=w) -> torch.Tensor:
             return torch.from_numpy(polar_to_cartesian_deskewed(scan, px, res, v, w, output_yaw_rad=yaw))
         fit = radar_yaw(scan_k, None, gyro.float(), res, max_range_m, draw_k1=draw)
-        rows.append((fr.t1_us, fit.yaw.item(), fit.sigma.item(), float(b["target"][0, 0, 5])))
+        rows.append((pair.t1_us, fit.yaw.item(), fit.sigma.item(), float(pair.target[5])))
     r = np.array(rows, dtype=float).reshape(-1, 4)
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)

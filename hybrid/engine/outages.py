@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 
-log = logging.getLogger("hybrid.engine.estimator")
+log = logging.getLogger(__name__)
 
 
 class OutageLog:
